@@ -1,0 +1,3 @@
+"""afc: antifragile trajectory tracking for powered wheelchairs, over CAN."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""afc_embedded.control."""

@@ -1,0 +1,88 @@
+"""Value types shared by the pure control laws, the planner and the runtime.
+
+SI units throughout: metres, radians, seconds. All types are frozen: a law takes
+them in and hands new ones out, it never mutates its inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Planar pose of the chair's axle centre in the world frame."""
+
+    x_m: float
+    y_m: float
+    phi_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceSample:
+    """The virtual (desired) robot at one instant: pose, velocities, their rates, curvature.
+
+    ``dkappa_dt_1pms`` is the time derivative of curvature (1/(m s)); the ANTIFRAGILE law
+    uses its sign to tell entering from leaving a bend (paper-notes section 2(c)).
+    """
+
+    t_s: float
+    x_m: float
+    y_m: float
+    phi_rad: float
+    v_mps: float
+    omega_radps: float
+    a_mps2: float = 0.0
+    alpha_radps2: float = 0.0
+    kappa_1pm: float = 0.0
+    dkappa_dt_1pms: float = 0.0
+
+    @property
+    def pose(self) -> Pose:
+        return Pose(self.x_m, self.y_m, self.phi_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class Measured:
+    """What the controller believes about the chair: odometry pose and body rates."""
+
+    pose: Pose
+    v_mps: float
+    omega_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class BodyCommand:
+    """Outer-loop output: commanded linear and angular velocity of the chair body."""
+
+    v_mps: float
+    omega_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class WheelSpeeds:
+    """Wheel angular velocities (rad/s), left and right."""
+
+    left_radps: float
+    right_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class LawStatus:
+    """What a law reports alongside its command. The node, not the law, decides to stop.
+
+    ``clamped`` counts guarded divisions / saturations hit in this step; ``finite`` is
+    False if the law produced a non-finite intermediate (the command is then zeroed by the
+    law itself and the node must stop the chair).
+    """
+
+    clamped: int = 0
+    finite: bool = True
+    regime: str = ""
+    values: dict[str, float] = field(default_factory=dict)
+
+
+def all_finite(*xs: float) -> bool:
+    """True when every argument is a finite float (no NaN, no Inf)."""
+    return all(math.isfinite(x) for x in xs)

@@ -1,0 +1,1 @@
+"""sim_plant: the simulated wheelchair (motors, chair body, encoders, gyro) and its faults."""
