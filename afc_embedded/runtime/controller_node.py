@@ -1,0 +1,371 @@
+"""The AFC controller node: read encoders and gyro, run the tracking law, command the motors.
+
+One control tick (100 Hz by default) does, in this order: drain the bus (decode, E2E check,
+update ports), supervise (freshness, plausibility, lifecycle), compute (the cascade when
+RUNNING, a ramped or immediate stop otherwise), and send one ``MotorCommand``. Status frames
+go out on their own DBC cycle times. The node never trusts the law: a non-finite output
+trips a safe stop and a zero command goes out instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+
+from afc_embedded.config import ControllerConfig
+from afc_embedded.control.cascade import CascadeState, TrackingCascade, build_cascade
+from afc_embedded.control.kinematics import tracking_errors
+from afc_embedded.control.types import Measured, Pose, ReferenceSample, WheelSpeeds
+from afc_embedded.estimation.odometry import (
+    OdometryParams,
+    OdometryState,
+    update_odometry,
+)
+from afc_embedded.planning import Trajectory
+from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.clock import Clock
+from afc_embedded.runtime.lifecycle import (
+    Lifecycle,
+    LifecycleInputs,
+    NodeState,
+    StopReason,
+    step_lifecycle,
+)
+from afc_embedded.runtime.ports import Port
+from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
+
+log = logging.getLogger("afc.controller")
+
+CONSUMED = ("WheelEncoders", "ImuYawRate", "DriveCommand", "PlantStatus")
+MODE_BRAKE, MODE_VOLTAGE = 0, 1
+DRIVER_FAULT, DRIVER_TIMEOUT = 2, 1
+CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
+MAX_FRAMES_PER_TICK = 256
+
+
+@dataclass
+class ControllerCounters:
+    ticks: int = 0
+    frames_received: int = 0
+    frames_sent: int = 0
+    send_errors: int = 0
+    not_finite: int = 0
+    plausibility: int = 0
+    rx_backlog: int = 0
+    nonzero_commands: int = 0
+
+
+class ControllerNode:
+    """The controller as a bus node. Construct, then hand ``scheduler`` to an Executor."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        codec: WheelchairCodec,
+        config: ControllerConfig,
+        clock: Clock,
+        trajectory_for: Callable[[int], Trajectory],
+        initial_pose: Pose | None = None,
+    ) -> None:
+        self.bus = bus
+        self.codec = codec
+        self.cfg = config
+        self.clock = clock
+        self._trajectory_for = trajectory_for
+        self.trajectory = trajectory_for(0)
+        g, s, r = config.geometry, config.safety, config.rates
+        self._odo_params = OdometryParams(g.wheel_radius_m, g.half_track_m, g.encoder_counts_per_rev)
+        start = initial_pose or self.trajectory.start_pose
+        self.odometry = OdometryState(start)
+        self._initial_pose = start
+        self.encoders = Port(int(s.encoder_timeout_s * 1e9))
+        self.gyro = Port(int(s.gyro_timeout_s * 1e9))
+        self.drive = Port(int(s.drive_timeout_s * 1e9))
+        self.plant_status = Port(int(0.5e9))
+        self.lifecycle = Lifecycle()
+        self.counters = ControllerCounters()
+        self.cascade: TrackingCascade = build_cascade(config)
+        self.cascade_state: CascadeState = self.cascade.initial_state()
+        self._dt_s = r.control_period_s
+        self._enc_cycle_s = codec.cycle_time_s("WheelEncoders")
+        self._last_enc_counter: int | None = None
+        self._arm_ns = 0
+        self._trip = StopReason.NONE
+        self._stop_targets = WheelSpeeds(0.0, 0.0)
+        self._consecutive_overruns = 0
+        self.last_reference: ReferenceSample | None = None
+        self.last_errors = (0.0, 0.0, 0.0)
+        self.last_volts = (0.0, 0.0)
+        self._bus_error_logged = False
+        # Optional observer of every frame received and sent (the --log file).
+        self.frame_tap: Callable[[can.Message], None] | None = None
+        period_ns = int(round(r.control_period_s * 1e9))
+        self.scheduler = FixedRateScheduler(
+            "controller",
+            [
+                PeriodicTask("control", period_ns, self._control_tick),
+                PeriodicTask("status", int(codec.cycle_time_s("ControllerStatus") * 1e9),
+                             self._send_status, offset_ns=period_ns // 2),
+                PeriodicTask("tracking", int(codec.cycle_time_s("TrackingState") * 1e9),
+                             self._send_tracking, offset_ns=period_ns // 2),
+            ],
+        )
+
+    # ----------------------------------------------------------------- the control tick
+    def _control_tick(self, now_ns: int) -> None:
+        self.counters.ticks += 1
+        self._trip = StopReason.NONE
+        self._drain(now_ns)
+        self._check_overrun()
+        prev = self.lifecycle
+        self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
+        if self.lifecycle.state is not prev.state:
+            self._on_transition(prev, now_ns)
+        mode, volts = self._command(now_ns)
+        self._send_motor(mode, volts)
+
+    def _drain(self, now_ns: int) -> None:
+        for _ in range(MAX_FRAMES_PER_TICK):
+            try:
+                msg = self.bus.recv(timeout=0.0)
+            except (can.CanError, OSError, ValueError) as e:
+                self._bus_error(f"receive failed: {e}")
+                return
+            if msg is None:
+                return
+            self.counters.frames_received += 1
+            if self.frame_tap is not None:
+                self.frame_tap(msg)
+            d = self.codec.decode(msg)
+            if not d.accepted or d.name is None:
+                continue
+            if d.name == "WheelEncoders":
+                self._on_encoders(d.signals, now_ns)
+            elif d.name == "ImuYawRate":
+                self.gyro.put(d.signals, now_ns)
+            elif d.name == "DriveCommand":
+                self.drive.put(d.signals, now_ns)
+            elif d.name == "PlantStatus":
+                self.plant_status.put(d.signals, now_ns)
+        self.counters.rx_backlog += 1
+
+    def _on_encoders(self, sig: dict[str, float], now_ns: int) -> None:
+        counter = int(sig["E2E_Counter"])
+        # The sample interval comes from the sender's counter, not our receive time: receive
+        # jitter across processes must not become speed noise.
+        steps = 1 if self._last_enc_counter is None else (counter - self._last_enc_counter) % 16
+        self._last_enc_counter = counter
+        counts = (int(sig["LeftCount"]), int(sig["RightCount"]))
+        self.odometry = update_odometry(
+            self._odo_params, self.odometry, counts, max(steps, 1) * self._enc_cycle_s
+        )
+        limit = self.cfg.safety.max_wheel_speed_radps
+        if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:
+            self.counters.plausibility += 1
+            self._trip = StopReason.PLAUSIBILITY
+        self.encoders.put(sig, now_ns)
+
+    def _check_overrun(self) -> None:
+        st = self.scheduler.task("control").stats
+        if st.exec_last_ns > self._dt_s * 1e9:
+            self._consecutive_overruns += 1
+        else:
+            self._consecutive_overruns = 0
+        if self._consecutive_overruns >= self.cfg.safety.overrun_budget:
+            self._trip = StopReason.OVERRUN
+
+    def _lifecycle_inputs(self, now_ns: int) -> LifecycleInputs:
+        enc_ok = self.encoders.fresh(now_ns)
+        gyro_ok = self.gyro.fresh(now_ns)
+        drive_ok = self.drive.fresh(now_ns)
+        trip = self._trip
+        if trip is StopReason.NONE and self.lifecycle.state is NodeState.RUNNING:
+            if not enc_ok:
+                trip = StopReason.ENCODER_STALE
+            elif not gyro_ok:
+                trip = StopReason.GYRO_STALE
+            elif self._plant_refuses(now_ns):
+                trip = StopReason.PLANT_FAULT
+        done = False
+        if self.lifecycle.state is NodeState.RUNNING:
+            t_ref = (now_ns - self._arm_ns) / 1e9
+            done = t_ref > self.trajectory.duration_s + self.cfg.safety.end_hold_s
+        dv = self.drive.values if drive_ok else {}
+        return LifecycleInputs(
+            sensors_fresh=enc_ok and gyro_ok,
+            drive_fresh=drive_ok,
+            run_request=bool(dv.get("RunRequest", 0)),
+            stop_request=bool(dv.get("StopRequest", 0)),
+            trip=trip,
+            trajectory_done=done,
+        )
+
+    def _plant_refuses(self, now_ns: int) -> bool:
+        if not self.plant_status.fresh(now_ns):
+            return False
+        state = int(self.plant_status.values.get("DriverState", 0))
+        # A timeout stop reported after we armed means our commands are not arriving.
+        if state == DRIVER_TIMEOUT and (now_ns - self._arm_ns) > 0.3e9:
+            return self.plant_status.rx_ns is not None and self.plant_status.rx_ns > self._arm_ns
+        return state == DRIVER_FAULT
+
+    def _on_transition(self, prev: Lifecycle, now_ns: int) -> None:
+        new = self.lifecycle
+        if new.state is NodeState.RUNNING:
+            selected = int(self.drive.values.get("TrajectorySelect", 0))
+            self.trajectory = self._trajectory_for(selected)
+            self._arm_ns = now_ns
+            self.cascade_state = self.cascade.initial_state()
+            log.info("armed: tracking %s (%.1f s)", getattr(self.trajectory, "name", "?"),
+                     self.trajectory.duration_s)
+        elif new.state in (NodeState.SAFE_STOP, NodeState.FAULT):
+            o = self.odometry
+            self._stop_targets = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
+            log.warning("%s: %s", new.state.name, new.reason.name)
+        elif new.state is NodeState.DISARMED and prev.state is NodeState.RUNNING:
+            log.info("disarmed: %s", new.reason.name)
+
+    # ----------------------------------------------------------------- commands
+    def _command(self, now_ns: int) -> tuple[int, tuple[float, float]]:
+        state = self.lifecycle.state
+        if state is NodeState.RUNNING:
+            return self._track(now_ns)
+        if state is NodeState.SAFE_STOP and self.encoders.fresh(now_ns):
+            return self._ramp_stop()
+        return MODE_BRAKE, (0.0, 0.0)
+
+    def _track(self, now_ns: int) -> tuple[int, tuple[float, float]]:
+        t_ref = (now_ns - self._arm_ns) / 1e9
+        ref = self.trajectory.sample(t_ref)
+        self.last_reference = ref
+        o = self.odometry
+        meas = Measured(o.pose, o.v_mps, o.omega_radps)
+        wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
+        try:
+            self.cascade_state, volts, status = self.cascade.step(
+                self.cascade_state, ref, meas, wheels
+            )
+        except Exception:  # a law must never take the chair down with it
+            log.exception("control law raised; safe stop")
+            volts, ok = (0.0, 0.0), False
+        else:
+            ok = status.finite and math.isfinite(volts[0]) and math.isfinite(volts[1])
+        self.last_errors = tracking_errors(ref.pose, o.pose)
+        if not ok:
+            self.counters.not_finite += 1
+            self.lifecycle = step_lifecycle(
+                self.lifecycle,
+                LifecycleInputs(True, True, True, False, trip=StopReason.NOT_FINITE),
+            )
+            return MODE_BRAKE, (0.0, 0.0)
+        return MODE_VOLTAGE, volts
+
+    def _ramp_stop(self) -> tuple[int, tuple[float, float]]:
+        """Quick stop: wheel-speed targets ramp to zero under the inner loop, then brake."""
+        r = self.cfg.geometry.wheel_radius_m
+        step = self.cfg.safety.safe_stop_decel_mps2 / r * self._dt_s
+        t = self._stop_targets
+        t = WheelSpeeds(_toward_zero(t.left_radps, step), _toward_zero(t.right_radps, step))
+        self._stop_targets = t
+        o = self.odometry
+        if t.left_radps == 0.0 and t.right_radps == 0.0 and max(
+            abs(o.wheel_left_radps), abs(o.wheel_right_radps)
+        ) < 0.1:
+            return MODE_BRAKE, (0.0, 0.0)
+        wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
+        self.cascade_state, volts = self.cascade.hold(self.cascade_state, t, wheels)
+        if not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
+            return MODE_BRAKE, (0.0, 0.0)
+        return MODE_VOLTAGE, volts
+
+    def _send_motor(self, mode: int, volts: tuple[float, float]) -> None:
+        lim = 24.0
+        left = max(-lim, min(lim, volts[0]))
+        right = max(-lim, min(lim, volts[1]))
+        if mode == MODE_BRAKE:
+            left = right = 0.0
+        self.last_volts = (left, right)
+        if left != 0.0 or right != 0.0:
+            self.counters.nonzero_commands += 1
+        self._send("MotorCommand", {"Mode": mode, "LeftSetpoint": left, "RightSetpoint": right})
+        ref = self.last_reference
+        if self.lifecycle.state is NodeState.RUNNING and ref is not None:
+            self._send("ReferenceState", {
+                "RefTime": min(ref.t_s, 655.0),
+                "RefX": _clip(ref.x_m, 32.0), "RefY": _clip(ref.y_m, 32.0),
+                "RefHeading": _clip(ref.phi_rad, math.pi),
+            })
+
+    def _send(self, name: str, values: dict[str, float | int]) -> None:
+        try:
+            msg = self.codec.encode(name, values)
+        except ValueError as e:  # strict encode: a value we cannot represent is not sent
+            log.error("not sending %s: %s", name, e)
+            self._trip = StopReason.NOT_FINITE
+            return
+        try:
+            self.bus.send(msg)
+        except (can.CanError, OSError, ValueError) as e:
+            self.counters.send_errors += 1
+            self._bus_error(f"send {name} failed: {e}")
+            return
+        self.counters.frames_sent += 1
+        if self.frame_tap is not None:
+            msg.timestamp = time.time()
+            self.frame_tap(msg)
+
+    def _bus_error(self, text: str) -> None:
+        if not self._bus_error_logged:
+            log.error("CAN bus error: %s; safe stop", text)
+            self._bus_error_logged = True
+        if self.lifecycle.state is NodeState.RUNNING:
+            self.lifecycle = step_lifecycle(
+                self.lifecycle,
+                LifecycleInputs(True, True, True, False, trip=StopReason.BUS_ERROR),
+            )
+
+    # ----------------------------------------------------------------- status frames
+    def _send_status(self, now_ns: int) -> None:
+        st = self.scheduler.task("control").stats
+        self._send("ControllerStatus", {
+            "NodeState": int(self.lifecycle.state),
+            "ActiveController": CONTROLLER_IDS[self.cfg.controller],
+            "StopReason": int(self.lifecycle.reason),
+            "E2EErrors": min(self.codec.e2e_error_count(), 65535),
+            "Overruns": min(self.scheduler.overruns(), 255),
+            "LastCycleTime": min(st.exec_last_ns / 1e6, 25.0),
+        })
+
+    def _send_tracking(self, now_ns: int) -> None:
+        p = self.odometry.pose
+        x_e, y_e, phi_e = self.last_errors
+        self._send("TrackingState", {"Page": 0, "PoseX": _clip(p.x_m, 32.0),
+                                     "PoseY": _clip(p.y_m, 32.0),
+                                     "Heading": _clip(p.phi_rad, math.pi)})
+        self._send("TrackingState", {"Page": 1, "XError": _clip(x_e, 32.0),
+                                     "YError": _clip(y_e, 32.0),
+                                     "HeadingError": _clip(phi_e, math.pi)})
+
+    # ----------------------------------------------------------------- shutdown
+    def shutdown(self, frames: int = 3) -> None:
+        """Send brake commands before the process goes away (Ctrl-C, end of run)."""
+        for _ in range(frames):
+            self._send("MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0,
+                                        "RightSetpoint": 0.0})
+
+
+def _toward_zero(x: float, step: float) -> float:
+    if abs(x) <= step:
+        return 0.0
+    return x - step if x > 0 else x + step
+
+
+def _clip(x: float, lim: float) -> float:
+    if not math.isfinite(x):
+        return 0.0
+    return max(-lim, min(lim, x))

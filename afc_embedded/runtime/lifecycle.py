@@ -1,0 +1,111 @@
+"""The controller node's lifecycle as a pure state machine.
+
+INIT -> DISARMED -> RUNNING -> SAFE_STOP (latched) / FAULT. Two rules carry the safety:
+- arming needs a run request seen to go *inactive and then active* while disarmed, so a
+  request that is already present at power-up (a stuck joystick switch, a replayed log)
+  never starts the chair;
+- leaving SAFE_STOP or FAULT needs valid data and the run request released; the chair then
+  sits DISARMED until a fresh active edge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from enum import IntEnum
+
+
+class NodeState(IntEnum):
+    INIT = 0
+    DISARMED = 1
+    RUNNING = 2
+    SAFE_STOP = 3
+    FAULT = 4
+
+
+class StopReason(IntEnum):
+    NONE = 0
+    STOP_REQUEST = 1
+    DRIVE_COMMAND_LOST = 2
+    ENCODER_STALE = 3
+    GYRO_STALE = 4
+    NOT_FINITE = 5
+    BUS_ERROR = 6
+    OVERRUN = 7
+    PLAUSIBILITY = 8
+    TRAJECTORY_DONE = 9
+    PLANT_FAULT = 10
+
+
+# Reasons that mean "the chair's own data or hardware is wrong" rather than "stop asked".
+FAULT_REASONS = frozenset({StopReason.PLAUSIBILITY, StopReason.PLANT_FAULT})
+
+
+@dataclass(frozen=True, slots=True)
+class LifecycleInputs:
+    """One tick's view of the world, already reduced to booleans by the node."""
+
+    sensors_fresh: bool
+    drive_fresh: bool
+    run_request: bool
+    stop_request: bool
+    # A reason the node wants to stop for this tick (stale sensor, NaN, bus error, ...).
+    trip: StopReason = StopReason.NONE
+    trajectory_done: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Lifecycle:
+    state: NodeState = NodeState.INIT
+    reason: StopReason = StopReason.NONE
+    # True once the run request has been seen inactive on a fresh DriveCommand stream.
+    release_seen: bool = False
+    # Increments on every entry into RUNNING: the node restarts its reference clock on it.
+    arm_count: int = 0
+
+
+def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
+    """Next lifecycle state. Pure: same inputs, same result."""
+    released = u.drive_fresh and not u.run_request and not u.stop_request
+    if lc.state is NodeState.INIT:
+        if u.sensors_fresh:
+            return Lifecycle(NodeState.DISARMED, StopReason.NONE, released, lc.arm_count)
+        return lc
+    if lc.state is NodeState.DISARMED:
+        seen = lc.release_seen or released
+        if not u.drive_fresh:
+            seen = False  # a lost supervisor forgets the release: re-arm from scratch
+        can_arm = (
+            seen
+            and u.drive_fresh
+            and u.run_request
+            and not u.stop_request
+            and u.sensors_fresh
+            and u.trip is StopReason.NONE
+        )
+        if can_arm and lc.release_seen:
+            return Lifecycle(NodeState.RUNNING, StopReason.NONE, False, lc.arm_count + 1)
+        return replace(lc, release_seen=seen)
+    if lc.state is NodeState.RUNNING:
+        reason = _running_trip(u)
+        if reason is StopReason.TRAJECTORY_DONE:
+            return Lifecycle(NodeState.DISARMED, reason, False, lc.arm_count)
+        if reason is not StopReason.NONE:
+            state = NodeState.FAULT if reason in FAULT_REASONS else NodeState.SAFE_STOP
+            return Lifecycle(state, reason, False, lc.arm_count)
+        return lc
+    # SAFE_STOP and FAULT are latched until data is valid and the request is released.
+    if released and u.sensors_fresh and u.trip is StopReason.NONE:
+        return Lifecycle(NodeState.DISARMED, lc.reason, True, lc.arm_count)
+    return lc
+
+
+def _running_trip(u: LifecycleInputs) -> StopReason:
+    if u.trip is not StopReason.NONE:
+        return u.trip
+    if not u.drive_fresh:
+        return StopReason.DRIVE_COMMAND_LOST
+    if u.stop_request or not u.run_request:
+        return StopReason.STOP_REQUEST
+    if u.trajectory_done:
+        return StopReason.TRAJECTORY_DONE
+    return StopReason.NONE

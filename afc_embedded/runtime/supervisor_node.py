@@ -1,0 +1,77 @@
+"""A scripted SUPERVISOR (the joystick/HMI module): streams ``DriveCommand``.
+
+It holds the run request inactive at first, then raises it: the controller only arms on
+that inactive-to-active edge. Used by ``afc-demo``, the tests and ``afc-supervisor``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import can
+
+from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
+
+log = logging.getLogger("afc.supervisor")
+
+TRAJECTORY_SELECT = {"keep": 0, "artemic": 1, "figure-eight": 2, "waypoints": 3}
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorScript:
+    """When to press and release the run switch, in seconds since the node started."""
+
+    arm_at_s: float = 0.5
+    release_at_s: float | None = None
+    stop_at_s: float | None = None
+    trajectory_select: int = 0
+
+    def run_request(self, t_s: float) -> bool:
+        if t_s < self.arm_at_s:
+            return False
+        return self.release_at_s is None or t_s < self.release_at_s
+
+    def stop_request(self, t_s: float) -> bool:
+        return self.stop_at_s is not None and t_s >= self.stop_at_s
+
+
+class SupervisorNode:
+    def __init__(self, bus: can.BusABC, codec: WheelchairCodec, script: SupervisorScript) -> None:
+        self.bus = bus
+        self.codec = codec
+        self.script = script
+        self.frames_sent = 0
+        self.send_errors = 0
+        self.silent = False  # tests set this to simulate a dead joystick module
+        self._t0_ns: int | None = None
+        period = int(codec.cycle_time_s("DriveCommand") * 1e9)
+        self.scheduler = FixedRateScheduler("supervisor", [PeriodicTask("drive", period, self._tick)])
+
+    def _tick(self, now_ns: int) -> None:
+        if self._t0_ns is None:
+            self._t0_ns = now_ns
+        if self.silent:
+            return
+        t = (now_ns - self._t0_ns) / 1e9
+        msg = self.codec.encode("DriveCommand", {
+            "RunRequest": int(self.script.run_request(t)),
+            "StopRequest": int(self.script.stop_request(t)),
+            "TrajectorySelect": self.script.trajectory_select,
+        })
+        try:
+            self.bus.send(msg)
+            self.frames_sent += 1
+        except (can.CanError, OSError) as e:
+            self.send_errors += 1
+            if self.send_errors == 1:
+                log.error("supervisor: send failed: %s", e)
+
+    def shutdown(self) -> None:
+        """Release the run switch and request a stop on the way out."""
+        try:
+            self.bus.send(self.codec.encode(
+                "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}))
+        except (can.CanError, OSError):
+            pass

@@ -1,0 +1,41 @@
+"""Which trajectory the controller tracks: its configured one, or the one a DriveCommand selects."""
+
+from __future__ import annotations
+
+from afc_embedded.config import ControllerConfig
+from afc_embedded.errors import ConfigError
+from afc_embedded.planning import BUILTIN_NAMES, Trajectory, builtin, from_waypoints_file
+
+SELECT_NAMES = {1: "artemic", 2: "figure-eight"}
+
+
+class TrajectoryProvider:
+    """Builds trajectories once and hands them out by ``TrajectorySelect`` value."""
+
+    def __init__(self, cfg: ControllerConfig) -> None:
+        self._cfg = cfg
+        self._cache: dict[str, Trajectory] = {}
+        self.default = self._build(cfg.trajectory)
+
+    def _build(self, name: str) -> Trajectory:
+        if name in self._cache:
+            return self._cache[name]
+        if name == "waypoints":
+            if not self._cfg.waypoints_file:
+                raise ConfigError("trajectory 'waypoints' needs a waypoints file (--waypoints FILE)")
+            traj = from_waypoints_file(self._cfg.waypoints_file)
+        elif name in BUILTIN_NAMES:
+            traj = builtin(name, scale=self._cfg.trajectory_scale)
+        else:
+            raise ConfigError(
+                f"trajectory: unknown {name!r}; expected one of {', '.join(BUILTIN_NAMES)}"
+                " or 'waypoints' with --waypoints FILE"
+            )
+        self._cache[name] = traj
+        return traj
+
+    def __call__(self, select: int) -> Trajectory:
+        if select == 3 and self._cfg.waypoints_file:
+            return self._build("waypoints")
+        name = SELECT_NAMES.get(select)
+        return self._build(name) if name else self.default
