@@ -90,8 +90,7 @@ class ControllerConfig:
         # Timeouts: at least two periods (else one late frame trips), at most 0.5 s
         # (reliability.md: typical 100-500 ms; a huge timeout is no watchdog at all).
         for name in ("encoder_timeout_s", "gyro_timeout_s", "drive_timeout_s"):
-            _positive(where, f"safety.{name}", getattr(s, name),
-                      lo=2 * r.control_period_s, hi=0.5)
+            _positive(where, f"safety.{name}", getattr(s, name), lo=2 * r.control_period_s, hi=0.5)
         _positive(where, "safety.max_wheel_speed_radps", s.max_wheel_speed_radps, hi=100.0)
         _positive(where, "safety.safe_stop_decel_mps2", s.safe_stop_decel_mps2, hi=10.0)
         _positive(where, "safety.end_hold_s", s.end_hold_s, lo=0.0, hi=60.0)
@@ -103,7 +102,9 @@ class ControllerConfig:
         for section in ("antifragile", "inner_pid"):
             for k, v in getattr(self, section).items():
                 if not isinstance(v, (int, float, bool)) or not math.isfinite(float(v)):
-                    raise ConfigError(f"{where}: {section}.{k}: expected a finite number, got {v!r}")
+                    raise ConfigError(
+                        f"{where}: {section}.{k}: expected a finite number, got {v!r}"
+                    )
         # The law's own parameter checks (unknown keys, signs) run now, before any bus opens.
         from afc_embedded.control.cascade import build_cascade
 
@@ -118,7 +119,9 @@ def _positive(where: str, name: str, v: object, lo: float = 0.0, hi: float = mat
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     if not ok or not (lo < float(v) <= hi if lo == 0.0 else lo <= float(v) <= hi):  # type: ignore[arg-type]
         bound = f"> {lo}" if lo == 0.0 else f">= {lo}"
-        raise ConfigError(f"{where}: {name}: expected a finite number {bound} and <= {hi}, got {v!r}")
+        raise ConfigError(
+            f"{where}: {name}: expected a finite number {bound} and <= {hi}, got {v!r}"
+        )
 
 
 def _section(where: str, cls: type[Any], data: object, name: str) -> Any:
@@ -128,8 +131,7 @@ def _section(where: str, cls: type[Any], data: object, name: str) -> Any:
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(
-            f"{where}: [{name}]: unknown key(s) {', '.join(unknown)}; expected "
-            f"{', '.join(known)}"
+            f"{where}: [{name}]: unknown key(s) {', '.join(unknown)}; expected {', '.join(known)}"
         )
     return replace(cls(), **data)
 

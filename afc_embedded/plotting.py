@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")  # headless: CI and servers have no display
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 
 def plot_run(
@@ -25,8 +25,9 @@ def plot_run(
     gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1))
     ax = fig.add_subplot(gs[:, 0])
     ax.plot([p[0] for p in ref], [p[1] for p in ref], "k--", lw=1.2, label="reference")
-    ax.plot([p[0] for p in truth], [p[1] for p in truth], "C3", lw=1.4,
-            label="chair (ground truth)")
+    ax.plot(
+        [p[0] for p in truth], [p[1] for p in truth], "C3", lw=1.4, label="chair (ground truth)"
+    )
     if truth:
         ax.plot(truth[0][0], truth[0][1], "go", label="start")
     ax.set_aspect("equal", adjustable="datalim")
@@ -35,8 +36,11 @@ def plot_run(
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title, fontsize=10)
-    labels = (("x_e [m]", "longitudinal error"), ("y_e [m]", "lateral error"),
-              ("phi_e [rad]", "heading error"))
+    labels = (
+        ("x_e [m]", "longitudinal error"),
+        ("y_e [m]", "lateral error"),
+        ("phi_e [rad]", "heading error"),
+    )
     for i, (unit, name) in enumerate(labels):
         a = fig.add_subplot(gs[i, 1])
         a.plot(t_s, [e[i] for e in errors], "C0", lw=1.0)

@@ -45,17 +45,37 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_bus_arguments(p)
-    p.add_argument("--scenario", default="fault-free",
-                   help="built-in scenario name or TOML file (default fault-free)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="seed for sensor noise and bus faults (default: the scenario's, or 0)")
-    p.add_argument("--command-timeout", type=positive_float, default=0.05, metavar="S",
-                   help="brake when no valid MotorCommand for S seconds (default 0.05)")
-    p.add_argument("--start", default="artemic", metavar="X,Y,PHI|NAME",
-                   help="initial pose: 'x,y,phi' in m and rad, or a trajectory name whose start "
-                   "pose to take (default artemic)")
-    p.add_argument("--duration", type=positive_float, metavar="S",
-                   help="exit after S seconds (default: until Ctrl-C)")
+    p.add_argument(
+        "--scenario",
+        default="fault-free",
+        help="built-in scenario name or TOML file (default fault-free)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed for sensor noise and bus faults (default: the scenario's, or 0)",
+    )
+    p.add_argument(
+        "--command-timeout",
+        type=positive_float,
+        default=0.05,
+        metavar="S",
+        help="brake when no valid MotorCommand for S seconds (default 0.05)",
+    )
+    p.add_argument(
+        "--start",
+        default="artemic",
+        metavar="X,Y,PHI|NAME",
+        help="initial pose: 'x,y,phi' in m and rad, or a trajectory name whose start "
+        "pose to take (default artemic)",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        metavar="S",
+        help="exit after S seconds (default: until Ctrl-C)",
+    )
     p.add_argument("--log", metavar="FILE", help="log every frame the node receives (can.Logger)")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -99,8 +119,15 @@ def main(argv: list[str] | None = None) -> int:
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
     clock = MonotonicClock()
-    node = PlantNode(bus, codec, params, faults, seed=seed, initial_pose=start,
-                     command_timeout_s=args.command_timeout)
+    node = PlantNode(
+        bus,
+        codec,
+        params,
+        faults,
+        seed=seed,
+        initial_pose=start,
+        command_timeout_s=args.command_timeout,
+    )
     if frame_log:
         node.frame_tap = frame_log.tap()
     log.info("%s on %s: scenario %s, seed %d", PROG, describe(kw), args.scenario, seed)
@@ -112,9 +139,11 @@ def main(argv: list[str] | None = None) -> int:
             frame_log.close()
         bus.shutdown()
     c = node.counters
-    print(f"{PROG}: {c.ticks} ticks, frames sent {c.frames_sent}, received {c.frames_received}, "
-          f"command timeouts {c.command_timeouts}, E2E errors {codec.e2e_error_count()}",
-          file=sys.stderr)
+    print(
+        f"{PROG}: {c.ticks} ticks, frames sent {c.frames_sent}, received {c.frames_received}, "
+        f"command timeouts {c.command_timeouts}, E2E errors {codec.e2e_error_count()}",
+        file=sys.stderr,
+    )
     return 0
 
 

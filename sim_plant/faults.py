@@ -120,6 +120,9 @@ DBC_FAULT_TYPES: Mapping[str, FaultType] = {
     "FRAME_DUPLICATE": FaultType.FRAME_DUPLICATE,
     "FRAME_CORRUPT": FaultType.FRAME_CORRUPT,
     "NODE_SILENT": FaultType.NODE_SILENT,
+    "GYRO_NOISE": FaultType.GYRO_NOISE,
+    "GYRO_STUCK": FaultType.GYRO_STUCK,
+    "BLOCKED": FaultType.BLOCKED,
 }
 # Types that carry no size: over CAN their one Amplitude is the probability (0 = always).
 _AMPLITUDE_IS_PROBABILITY = frozenset(

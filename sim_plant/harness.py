@@ -54,28 +54,44 @@ class LoopResult:
 class ClosedLoop:
     def __init__(self, opts: LoopOptions, channel: str | None = None) -> None:
         self.opts = opts
-        ch = channel or f"afc-loop-{os.getpid()}-{next(_channels)}"
-        self.buses = [can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-                      for _ in range(4)]
+        # Everything that can be wrong with the input fails here, before any bus exists.
         codecs = [WheelchairCodec.from_dbc(opts.dbc) for _ in range(4)]
-        self.clock: Clock = MonotonicClock() if opts.realtime else SimulatedClock()
         provider = TrajectoryProvider(opts.controller)
         self.trajectory = provider.default
         scenario = load_scenario(opts.scenario)
         self.scenario = scenario
+        self.clock: Clock = MonotonicClock() if opts.realtime else SimulatedClock()
+        ch = channel or f"afc-loop-{os.getpid()}-{next(_channels)}"
+        self.buses = [
+            can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for _ in range(4)
+        ]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
-        self.plant = PlantNode(self.buses[0], codecs[0], opts.plant_params,
-                               scenario.fault_set(opts.plant_params), seed=seed,
-                               initial_pose=self.trajectory.start_pose)
-        self.supervisor = SupervisorNode(self.buses[1], codecs[1],
-                                         SupervisorScript(arm_at_s=opts.arm_at_s))
-        self.controller = ControllerNode(self.buses[2], codecs[2], opts.controller, self.clock,
-                                         provider)
+        self.plant = PlantNode(
+            self.buses[0],
+            codecs[0],
+            opts.plant_params,
+            scenario.fault_set(opts.plant_params),
+            seed=seed,
+            initial_pose=self.trajectory.start_pose,
+        )
+        self.supervisor = SupervisorNode(
+            self.buses[1], codecs[1], SupervisorScript(arm_at_s=opts.arm_at_s)
+        )
+        self.controller = ControllerNode(
+            self.buses[2], codecs[2], opts.controller, self.clock, provider
+        )
         self.scorer = TruthScorer(self.buses[3], codecs[3])
         # Order matters in lock-step at equal deadlines: the plant publishes, the supervisor
         # speaks, the controller reads both and commands, the scorer sees all of this tick.
-        self.executor = Executor(self.clock, [self.plant.scheduler, self.supervisor.scheduler,
-                                              self.controller.scheduler, self.scorer.scheduler])
+        self.executor = Executor(
+            self.clock,
+            [
+                self.plant.scheduler,
+                self.supervisor.scheduler,
+                self.controller.scheduler,
+                self.scorer.scheduler,
+            ],
+        )
 
     def finished(self) -> bool:
         lc = self.controller.lifecycle
@@ -95,9 +111,11 @@ class ClosedLoop:
                 progress((now_ns - t0) / 1e9)
 
         try:
-            self.executor.run(until_ns=t0 + int(horizon * 1e9),
-                              should_stop=self.finished if stop_when_done else None,
-                              on_tick=on_tick)
+            self.executor.run(
+                until_ns=t0 + int(horizon * 1e9),
+                should_stop=self.finished if stop_when_done else None,
+                on_tick=on_tick,
+            )
         finally:
             self.controller.shutdown()
         wall = time.perf_counter() - w0
@@ -107,8 +125,9 @@ class ClosedLoop:
         c = self.controller
         rm = self.scorer.log.rmse()
         stats = c.scheduler.task("control").stats
-        sent = (c.counters.frames_sent + self.plant.counters.frames_sent
-                + self.supervisor.frames_sent)
+        sent = (
+            c.counters.frames_sent + self.plant.counters.frames_sent + self.supervisor.frames_sent
+        )
         e2e = c.codec.e2e_error_count() + self.plant.codec.e2e_error_count()
         return {
             **rm,

@@ -52,8 +52,9 @@ def nonneg_float(text: str) -> float:
 
 def setup_logging(verbosity: int, quiet: bool = False) -> None:
     level = logging.WARNING if quiet else (logging.DEBUG if verbosity > 1 else logging.INFO)
-    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
-                        stream=sys.stderr)
+    logging.basicConfig(
+        level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s", stream=sys.stderr
+    )
     # python-can is chatty at INFO about config discovery; keep the node's own log readable.
     logging.getLogger("can").setLevel(max(level, logging.WARNING))
 

@@ -55,24 +55,55 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_bus_arguments(p)
     g = p.add_argument_group("control")
-    g.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="tracking law (default: antifragile)")
-    g.add_argument("--trajectory", default=None,
-                   help="artemic (default), figure-eight, or waypoints (with --waypoints)")
+    g.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default=None,
+        help="tracking law (default: antifragile)",
+    )
+    g.add_argument(
+        "--trajectory",
+        default=None,
+        help="artemic (default), figure-eight, or waypoints (with --waypoints)",
+    )
     g.add_argument("--waypoints", metavar="FILE", help="waypoints file (CSV x,y,theta or TOML)")
-    g.add_argument("--scale", type=positive_float, default=None,
-                   help="scale factor for a built-in trajectory (default 1.0)")
-    g.add_argument("--rate", type=positive_float, metavar="HZ", default=None,
-                   help="control (inner-loop) rate in Hz (default 100)")
-    g.add_argument("--outer-rate", type=positive_float, metavar="HZ", default=None,
-                   help="outer-loop rate in Hz; the control rate must be a multiple (default 20)")
-    g.add_argument("--config", metavar="TOML", help="configuration file (see docs/configuration.md)")
+    g.add_argument(
+        "--scale",
+        type=positive_float,
+        default=None,
+        help="scale factor for a built-in trajectory (default 1.0)",
+    )
+    g.add_argument(
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        default=None,
+        help="control (inner-loop) rate in Hz (default 100)",
+    )
+    g.add_argument(
+        "--outer-rate",
+        type=positive_float,
+        metavar="HZ",
+        default=None,
+        help="outer-loop rate in Hz; the control rate must be a multiple (default 20)",
+    )
+    g.add_argument(
+        "--config", metavar="TOML", help="configuration file (see docs/configuration.md)"
+    )
     g.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     r = p.add_argument_group("run")
-    r.add_argument("--duration", type=positive_float, metavar="S",
-                   help="exit after S seconds (default: run until Ctrl-C)")
-    r.add_argument("--log", metavar="FILE", help="log every frame sent and accepted (can.Logger "
-                   "format by extension: .asc, .blf, .log, .csv, .trc, ...)")
+    r.add_argument(
+        "--duration",
+        type=positive_float,
+        metavar="S",
+        help="exit after S seconds (default: run until Ctrl-C)",
+    )
+    r.add_argument(
+        "--log",
+        metavar="FILE",
+        help="log every frame sent and accepted (can.Logger "
+        "format by extension: .asc, .blf, .log, .csv, .trc, ...)",
+    )
     r.add_argument("-v", "--verbose", action="count", default=1, help="more log output")
     r.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -125,9 +156,15 @@ def main(argv: list[str] | None = None) -> int:
     node = ControllerNode(bus, codec, cfg, clock, provider)
     if frame_log:
         node.frame_tap = frame_log.tap()
-    log.info("%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer", PROG, describe(kw),
-             cfg.controller, cfg.trajectory, 1 / cfg.rates.control_period_s,
-             1 / cfg.rates.outer_period_s)
+    log.info(
+        "%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer",
+        PROG,
+        describe(kw),
+        cfg.controller,
+        cfg.trajectory,
+        1 / cfg.rates.control_period_s,
+        1 / cfg.rates.outer_period_s,
+    )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
@@ -137,11 +174,13 @@ def main(argv: list[str] | None = None) -> int:
             frame_log.close()
         bus.shutdown()
     st = node.scheduler.task("control").stats
-    print(f"{PROG}: {node.counters.ticks} ticks, mean period {st.period_mean_s * 1e3:.3f} ms, "
-          f"overruns {node.scheduler.overruns()}, frames sent {node.counters.frames_sent}, "
-          f"received {node.counters.frames_received}, E2E errors {codec.e2e_error_count()}, "
-          f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name})",
-          file=sys.stderr)
+    print(
+        f"{PROG}: {node.counters.ticks} ticks, mean period {st.period_mean_s * 1e3:.3f} ms, "
+        f"overruns {node.scheduler.overruns()}, frames sent {node.counters.frames_sent}, "
+        f"received {node.counters.frames_received}, E2E errors {codec.e2e_error_count()}, "
+        f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name})",
+        file=sys.stderr,
+    )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME
 
 

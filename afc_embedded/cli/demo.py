@@ -38,24 +38,46 @@ not with the controller's own odometry, so faults that fool the odometry show up
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0] if __doc__ else None,
-                      epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(
+        prog=PROG,
+        description=__doc__.splitlines()[0] if __doc__ else None,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--controller", choices=CONTROLLERS, default="antifragile")
     p.add_argument("--trajectory", default="artemic", help="artemic (default) or figure-eight")
-    p.add_argument("--scale", type=positive_float, default=1.0,
-                   help="scale factor of the built-in trajectory (default 1.0)")
-    p.add_argument("--scenario", default="fault-free",
-                   help="fault scenario, a built-in name or a TOML file (default fault-free; "
-                   "built-ins: see docs/plant.md)")
+    p.add_argument(
+        "--scale",
+        type=positive_float,
+        default=1.0,
+        help="scale factor of the built-in trajectory (default 1.0)",
+    )
+    p.add_argument(
+        "--scenario",
+        default="fault-free",
+        help="fault scenario, a built-in name or a TOML file (default fault-free; "
+        "built-ins: see docs/plant.md)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and bus faults")
     p.add_argument("--config", metavar="TOML", help="controller configuration file")
-    p.add_argument("--realtime", action="store_true",
-                   help="pace the loop by the wall clock instead of lock-step")
-    p.add_argument("--duration", type=positive_float, metavar="S",
-                   help="simulated seconds to run (default: until the trajectory is done)")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the loop by the wall clock instead of lock-step",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        metavar="S",
+        help="simulated seconds to run (default: until the trajectory is done)",
+    )
     p.add_argument("--json", metavar="PATH", help="write the report as JSON to PATH")
-    p.add_argument("--plot", metavar="PNG", default="afc-demo.png",
-                   help="where to write the plot (default afc-demo.png)")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        default="afc-demo.png",
+        help="where to write the plot (default afc-demo.png)",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not write a plot")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
@@ -89,17 +111,33 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = load_config(args.config) if args.config else ControllerConfig()
-        cfg = replace(cfg, controller=args.controller, trajectory=args.trajectory,
-                      trajectory_scale=args.scale).validate("command line")
-        loop = ClosedLoop(LoopOptions(controller=cfg, scenario=args.scenario, seed=args.seed,
-                                      realtime=args.realtime, duration_s=args.duration,
-                                      dbc=args.dbc))
+        cfg = replace(
+            cfg, controller=args.controller, trajectory=args.trajectory, trajectory_scale=args.scale
+        ).validate("command line")
+        loop = ClosedLoop(
+            LoopOptions(
+                controller=cfg,
+                scenario=args.scenario,
+                seed=args.seed,
+                realtime=args.realtime,
+                duration_s=args.duration,
+                dbc=args.dbc,
+            )
+        )
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
     horizon = args.duration or (0.5 + loop.trajectory.duration_s + cfg.safety.end_hold_s)
-    bar = None if args.no_progress or args.quiet else tqdm(
-        total=round(horizon, 1), unit="sim s", desc="afc-demo", file=sys.stderr,
-        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+    bar = (
+        None
+        if args.no_progress or args.quiet
+        else tqdm(
+            total=round(horizon, 1),
+            unit="sim s",
+            desc="afc-demo",
+            file=sys.stderr,
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+        )
+    )
     last = [0.0]
 
     def progress(t: float) -> None:
@@ -126,10 +164,16 @@ def main(argv: list[str] | None = None) -> int:
         lg = loop.scorer.log
         arr = loop.trajectory.as_arrays()
         reference = list(zip(arr.x.tolist(), arr.y.tolist(), arr.phi.tolist(), strict=True))
-        out = plot_run(args.plot, lg.t_s, reference, lg.truth, lg.errors,
-                       f"{report['controller']} / {report['trajectory']} / {report['scenario']}",
-                       f"position RMSE {report['rmse_position_m']:.4f} m, heading RMSE "
-                       f"{report['rmse_heading_rad']:.4f} rad")
+        out = plot_run(
+            args.plot,
+            lg.t_s,
+            reference,
+            lg.truth,
+            lg.errors,
+            f"{report['controller']} / {report['trajectory']} / {report['scenario']}",
+            f"position RMSE {report['rmse_position_m']:.4f} m, heading RMSE "
+            f"{report['rmse_heading_rad']:.4f} rad",
+        )
         print(f"  plot: {out}")
     loop.close()
     bad = not math.isfinite(report["rmse_position_m"])

@@ -41,16 +41,37 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: afc-supervisor --bus vcan0 --arm-after 1 --duration 75",
     )
     add_bus_arguments(p)
-    p.add_argument("--arm-after", type=nonneg_float, default=1.0, metavar="S",
-                   help="raise the run request after S seconds (default 1.0)")
-    p.add_argument("--release-after", type=positive_float, metavar="S",
-                   help="release the run request after S seconds (default: keep it)")
-    p.add_argument("--stop-after", type=positive_float, metavar="S",
-                   help="assert the stop request after S seconds")
-    p.add_argument("--trajectory", choices=sorted(TRAJECTORY_SELECT), default="keep",
-                   help="trajectory to select (default: keep the controller's own)")
-    p.add_argument("--duration", type=positive_float, metavar="S",
-                   help="exit after S seconds (default: until Ctrl-C)")
+    p.add_argument(
+        "--arm-after",
+        type=nonneg_float,
+        default=1.0,
+        metavar="S",
+        help="raise the run request after S seconds (default 1.0)",
+    )
+    p.add_argument(
+        "--release-after",
+        type=positive_float,
+        metavar="S",
+        help="release the run request after S seconds (default: keep it)",
+    )
+    p.add_argument(
+        "--stop-after",
+        type=positive_float,
+        metavar="S",
+        help="assert the stop request after S seconds",
+    )
+    p.add_argument(
+        "--trajectory",
+        choices=sorted(TRAJECTORY_SELECT),
+        default="keep",
+        help="trajectory to select (default: keep the controller's own)",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        metavar="S",
+        help="exit after S seconds (default: until Ctrl-C)",
+    )
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -65,8 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         kw = bus_kwargs(args)
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
-    script = SupervisorScript(args.arm_after, args.release_after, args.stop_after,
-                              TRAJECTORY_SELECT[args.trajectory])
+    script = SupervisorScript(
+        args.arm_after, args.release_after, args.stop_after, TRAJECTORY_SELECT[args.trajectory]
+    )
     stop = StopFlag()
     stop.install()
     try:

@@ -8,7 +8,7 @@ here: the inner loop runs ``n_outer`` times per outer step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from afc_embedded.config import ControllerConfig
@@ -38,10 +38,10 @@ class CascadeState:
     outer: AntifragileState
     left: PidState
     right: PidState
-    targets: WheelSpeeds = WheelSpeeds(0.0, 0.0)
-    body: BodyCommand = BodyCommand(0.0, 0.0)
+    targets: WheelSpeeds = field(default_factory=lambda: WheelSpeeds(0.0, 0.0))
+    body: BodyCommand = field(default_factory=lambda: BodyCommand(0.0, 0.0))
     ticks: int = 0
-    outer_status: LawStatus = LawStatus()
+    outer_status: LawStatus = field(default_factory=LawStatus)
 
 
 class TrackingCascade:
@@ -63,8 +63,9 @@ class TrackingCascade:
         self.outer_dt = control_period_s * n_outer
 
     def initial_state(self) -> CascadeState:
-        return CascadeState(self.outer.initial_state(), self.inner.initial_state(),
-                            self.inner.initial_state())
+        return CascadeState(
+            self.outer.initial_state(), self.inner.initial_state(), self.inner.initial_state()
+        )
 
     def step(
         self, s: CascadeState, ref: ReferenceSample, meas: Measured, wheels: WheelSpeeds
@@ -84,8 +85,9 @@ class TrackingCascade:
         new = CascadeState(outer_state, left, right, targets, body, s.ticks + 1, ostatus)
         return new, (ul, ur), status
 
-    def hold(self, s: CascadeState, targets: WheelSpeeds, wheels: WheelSpeeds
-             ) -> tuple[CascadeState, tuple[float, float]]:
+    def hold(
+        self, s: CascadeState, targets: WheelSpeeds, wheels: WheelSpeeds
+    ) -> tuple[CascadeState, tuple[float, float]]:
         """Inner loop only, on given wheel targets: the quick-stop ramp of a safe stop."""
         left, ul, _ = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, _ = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
@@ -96,8 +98,9 @@ def _override(cls: type[Any], values: dict[str, Any], section: str) -> Any:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ConfigError(f"[{section}]: unknown key(s) {', '.join(unknown)}; expected "
-                          f"{', '.join(sorted(known))}")
+        raise ConfigError(
+            f"[{section}]: unknown key(s) {', '.join(unknown)}; expected {', '.join(sorted(known))}"
+        )
     try:
         return replace(cls(), **values)
     except (TypeError, ValueError) as e:

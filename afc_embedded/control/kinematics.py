@@ -44,7 +44,7 @@ def tracking_errors(ref: Pose, pose: Pose) -> tuple[float, float, float]:
     return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.phi_rad - ref.phi_rad))
 
 
-def error_rates(  # noqa: PLR0917 - positional order is the documented contract (eq. 3)
+def error_rates(
     x_e: float,
     y_e: float,
     phi_e: float,

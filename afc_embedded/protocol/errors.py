@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from afc_embedded.errors import AfcError
+
 __all__ = ["DbcError", "EncodeError", "ProtocolError", "UnknownMessageError"]
 
 
-class ProtocolError(Exception):
+class ProtocolError(AfcError):
     """Base class of every error raised by ``afc_embedded.protocol``."""
 
 

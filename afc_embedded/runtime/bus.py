@@ -7,7 +7,7 @@ configuration file and the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment variabl
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import can
@@ -17,21 +17,34 @@ from afc_embedded.errors import BusOpenError
 
 def add_bus_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("CAN bus (python-can conventions)")
-    g.add_argument("--bus", metavar="IFACE",
-                   help="SocketCAN network interface, e.g. vcan0 or can0 (same as -i socketcan -c IFACE)")
-    g.add_argument("-i", "--interface", help="python-can interface name: socketcan, virtual, "
-                   "udp_multicast, pcan, kvaser, slcan, ... (default: python-can config / $CAN_INTERFACE)")
-    g.add_argument("-c", "--channel", help="channel of that interface (default: python-can "
-                   "config / $CAN_CHANNEL)")
-    g.add_argument("-b", "--bitrate", type=int, help="bit rate in bit/s, where the interface sets it")
+    g.add_argument(
+        "--bus",
+        metavar="IFACE",
+        help="SocketCAN network interface, e.g. vcan0 or can0 (same as -i socketcan -c IFACE)",
+    )
+    g.add_argument(
+        "-i",
+        "--interface",
+        help="python-can interface name: socketcan, virtual, "
+        "udp_multicast, pcan, kvaser, slcan, ... (default: python-can config / $CAN_INTERFACE)",
+    )
+    g.add_argument(
+        "-c",
+        "--channel",
+        help="channel of that interface (default: python-can config / $CAN_CHANNEL)",
+    )
+    g.add_argument(
+        "-b", "--bitrate", type=int, help="bit rate in bit/s, where the interface sets it"
+    )
 
 
 def bus_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     kw: dict[str, Any] = {}
     if args.bus:
         if args.interface and args.interface != "socketcan":
-            raise BusOpenError(f"--bus {args.bus} means SocketCAN; it cannot be combined with "
-                               f"-i {args.interface}")
+            raise BusOpenError(
+                f"--bus {args.bus} means SocketCAN; it cannot be combined with -i {args.interface}"
+            )
         kw["interface"], kw["channel"] = "socketcan", args.bus
     else:
         if args.interface:
@@ -43,7 +56,9 @@ def bus_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kw
 
 
-def open_bus(kwargs: dict[str, Any], filters: Sequence[dict[str, int]] | None = None) -> can.BusABC:
+def open_bus(
+    kwargs: dict[str, Any], filters: Sequence[Mapping[str, Any]] | None = None
+) -> can.BusABC:
     """Open the bus; on SocketCAN the receive filters go into the kernel."""
     kw = dict(kwargs)
     if kw.get("interface") == "socketcan" and filters:

@@ -30,14 +30,23 @@ class TrackingLog:
         n = len(self.errors)
         if n == 0:
             nan = float("nan")
-            return {"rmse_x_e_m": nan, "rmse_y_e_m": nan, "rmse_phi_e_rad": nan,
-                    "rmse_position_m": nan, "rmse_heading_rad": nan}
+            return {
+                "rmse_x_e_m": nan,
+                "rmse_y_e_m": nan,
+                "rmse_phi_e_rad": nan,
+                "rmse_position_m": nan,
+                "rmse_heading_rad": nan,
+            }
         sx = sum(e[0] ** 2 for e in self.errors) / n
         sy = sum(e[1] ** 2 for e in self.errors) / n
         sp = sum(e[2] ** 2 for e in self.errors) / n
-        return {"rmse_x_e_m": math.sqrt(sx), "rmse_y_e_m": math.sqrt(sy),
-                "rmse_phi_e_rad": math.sqrt(sp), "rmse_position_m": math.sqrt(sx + sy),
-                "rmse_heading_rad": math.sqrt(sp)}
+        return {
+            "rmse_x_e_m": math.sqrt(sx),
+            "rmse_y_e_m": math.sqrt(sy),
+            "rmse_phi_e_rad": math.sqrt(sp),
+            "rmse_position_m": math.sqrt(sx + sy),
+            "rmse_heading_rad": math.sqrt(sp),
+        }
 
 
 class TruthScorer:
@@ -74,4 +83,5 @@ class TruthScorer:
                 self.log.errors.append(tracking_errors(ref, t))
             elif d.name == "ControllerStatus":
                 self.controller_states.append(
-                    (now_ns / 1e9, int(s["NodeState"]), int(s["StopReason"])))
+                    (now_ns / 1e9, int(s["NodeState"]), int(s["StopReason"]))
+                )

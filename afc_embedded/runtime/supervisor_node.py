@@ -6,6 +6,7 @@ that inactive-to-active edge. Used by ``afc-demo``, the tests and ``afc-supervis
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from dataclasses import dataclass
 
@@ -47,7 +48,9 @@ class SupervisorNode:
         self.silent = False  # tests set this to simulate a dead joystick module
         self._t0_ns: int | None = None
         period = int(codec.cycle_time_s("DriveCommand") * 1e9)
-        self.scheduler = FixedRateScheduler("supervisor", [PeriodicTask("drive", period, self._tick)])
+        self.scheduler = FixedRateScheduler(
+            "supervisor", [PeriodicTask("drive", period, self._tick)]
+        )
 
     def _tick(self, now_ns: int) -> None:
         if self._t0_ns is None:
@@ -55,11 +58,14 @@ class SupervisorNode:
         if self.silent:
             return
         t = (now_ns - self._t0_ns) / 1e9
-        msg = self.codec.encode("DriveCommand", {
-            "RunRequest": int(self.script.run_request(t)),
-            "StopRequest": int(self.script.stop_request(t)),
-            "TrajectorySelect": self.script.trajectory_select,
-        })
+        msg = self.codec.encode(
+            "DriveCommand",
+            {
+                "RunRequest": int(self.script.run_request(t)),
+                "StopRequest": int(self.script.stop_request(t)),
+                "TrajectorySelect": self.script.trajectory_select,
+            },
+        )
         try:
             self.bus.send(msg)
             self.frames_sent += 1
@@ -70,8 +76,8 @@ class SupervisorNode:
 
     def shutdown(self) -> None:
         """Release the run switch and request a stop on the way out."""
-        try:
-            self.bus.send(self.codec.encode(
-                "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}))
-        except (can.CanError, OSError):
-            pass
+        msg = self.codec.encode(
+            "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}
+        )
+        with contextlib.suppress(can.CanError, OSError):
+            self.bus.send(msg)

@@ -22,7 +22,9 @@ class TrajectoryProvider:
             return self._cache[name]
         if name == "waypoints":
             if not self._cfg.waypoints_file:
-                raise ConfigError("trajectory 'waypoints' needs a waypoints file (--waypoints FILE)")
+                raise ConfigError(
+                    "trajectory 'waypoints' needs a waypoints file (--waypoints FILE)"
+                )
             traj = from_waypoints_file(self._cfg.waypoints_file)
         elif name in BUILTIN_NAMES:
             traj = builtin(name, scale=self._cfg.trajectory_scale)

@@ -40,7 +40,7 @@ near_half_pi = st.sampled_from([math.pi / 2, -math.pi / 2]).flatmap(
 surfaces = st.sampled_from(["symmetric", "paper", "artemic"])
 
 
-def ref_at(  # noqa: PLR0917 - positional like ReferenceSample
+def ref_at(
     x: float = 0.0,
     y: float = 0.0,
     phi: float = 0.0,
@@ -78,7 +78,7 @@ def assert_within_limits(law: AntifragileOuterLoop, v: float, w: float) -> None:
     st.floats(min_value=-2.0, max_value=2.0),
     surfaces,
 )
-def test_output_finite_and_within_limits_for_any_finite_input(  # noqa: PLR0917
+def test_output_finite_and_within_limits_for_any_finite_input(
     x: float,
     y: float,
     phi: float,
@@ -177,7 +177,7 @@ def test_reaching_gains_validation() -> None:
     st.floats(-3.0, 3.0),
     surfaces,
 )
-def test_zero_error_gives_feed_forward(  # noqa: PLR0917
+def test_zero_error_gives_feed_forward(
     v_d: float, w_d: float, a_d: float, alpha_d: float, phi: float, surface: str
 ) -> None:
     law = AntifragileOuterLoop(dataclasses.replace(P, lateral_surface=surface))  # type: ignore[arg-type]
@@ -243,7 +243,7 @@ def mirror_ref(r: ReferenceSample) -> ReferenceSample:
     st.floats(0.0, 1.7),
     st.floats(-1.0, 1.0),
 )
-def test_left_right_mirror_symmetry(  # noqa: PLR0917
+def test_left_right_mirror_symmetry(
     x: float,
     y: float,
     phi: float,

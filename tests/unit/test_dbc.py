@@ -63,7 +63,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
         0: "CLEAR", 1: "FLAT_TYRE", 2: "BUMP", 3: "SLIP", 4: "ENCODER_STUCK",
         5: "ENCODER_NOISE", 6: "ENCODER_SPIKE", 7: "ENCODER_DROPOUT", 8: "GYRO_BIAS",
         9: "FRAME_DROP", 10: "FRAME_DELAY", 11: "FRAME_DUPLICATE", 12: "FRAME_CORRUPT",
-        13: "NODE_SILENT"},
+        13: "NODE_SILENT", 14: "GYRO_NOISE", 15: "GYRO_STUCK", 16: "BLOCKED"},
     ("FaultInject", "Wheel"): {0: "LEFT", 1: "RIGHT", 2: "BOTH"},
 }  # fmt: skip
 

@@ -50,7 +50,7 @@ def test_tracking_errors_in_desired_frame() -> None:
 
 
 @given(finite, finite, angles, finite, finite, angles)
-def test_tracking_errors_preserve_distance(  # noqa: PLR0917
+def test_tracking_errors_preserve_distance(
     xd: float, yd: float, pd: float, xr: float, yr: float, pr: float
 ) -> None:
     x_e, y_e, _ = tracking_errors(Pose(xd, yd, pd), Pose(xr, yr, pr))
