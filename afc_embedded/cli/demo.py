@@ -153,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         if bar is not None:
+            bar.update(max(0.0, bar.total - last[0]))
             bar.close()
     report = result.report
     print(format_report(report))

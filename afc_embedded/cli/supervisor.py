@@ -72,6 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (default: until Ctrl-C)",
     )
+    p.add_argument(
+        "--periodic",
+        choices=("auto", "kernel", "task"),
+        default="auto",
+        help="how DriveCommand is timed: 'kernel' = SocketCAN broadcast manager (the kernel "
+        "sends the 16-frame E2E counter cycle), 'task' = this process's scheduler; "
+        "auto = kernel on SocketCAN (default)",
+    )
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -96,7 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
     clock = MonotonicClock()
-    node = SupervisorNode(bus, codec, script)
+    kernel = args.periodic == "kernel" or (
+        args.periodic == "auto" and kw.get("interface") == "socketcan"
+    )
+    node = SupervisorNode(bus, codec, script, kernel_periodic=kernel)
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)

@@ -46,6 +46,8 @@ MODE_BRAKE, MODE_VOLTAGE = 0, 1
 DRIVER_FAULT, DRIVER_TIMEOUT = 2, 1
 CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
 MAX_FRAMES_PER_TICK = 256
+# Protected streams sent once per control period: NO_NEW_DATA is checked for them per tick.
+SENSOR_STREAMS = ("WheelEncoders", "ImuYawRate")
 
 
 @dataclass
@@ -98,6 +100,9 @@ class ControllerNode:
         self._trip = StopReason.NONE
         self._stop_targets = WheelSpeeds(0.0, 0.0)
         self._consecutive_overruns = 0
+        self._seen_overruns = 0
+        # Set once a stop has reached BRAKE: from then on only BRAKE until the next arm.
+        self._stop_braked = False
         self.last_reference: ReferenceSample | None = None
         self.last_errors = (0.0, 0.0, 0.0)
         self.last_volts = (0.0, 0.0)
@@ -119,17 +124,31 @@ class ControllerNode:
     # ----------------------------------------------------------------- the control tick
     def _control_tick(self, now_ns: int) -> None:
         self.counters.ticks += 1
-        self._trip = StopReason.NONE
+        # A trip raised after last tick's lifecycle step (a frame we could not encode) is
+        # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
         self._check_overrun()
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
+        self._trip = StopReason.NONE
         if self.lifecycle.state is not prev.state:
             self._on_transition(prev, now_ns)
         mode, volts = self._command(now_ns)
         self._send_motor(mode, volts)
 
     def _drain(self, now_ns: int) -> None:
+        fresh: set[str] = set()
+        try:
+            self._drain_frames(now_ns, fresh)
+        finally:
+            # AUTOSAR NO_NEW_DATA: a tick without an accepted sensor frame widens the E2E
+            # counter window by one, so lost frames show up as OK_SOME_LOST (and are
+            # counted) instead of WRONG_SEQUENCE; staleness stays the watchdog's job.
+            for name in SENSOR_STREAMS:
+                if name not in fresh:
+                    self.codec.check_no_data(name)
+
+    def _drain_frames(self, now_ns: int, fresh: set[str]) -> None:
         for _ in range(MAX_FRAMES_PER_TICK):
             try:
                 msg = self.bus.recv(timeout=0.0)
@@ -144,6 +163,7 @@ class ControllerNode:
             d = self.codec.decode(msg)
             if not d.accepted or d.name is None:
                 continue
+            fresh.add(d.name)
             if d.name == "WheelEncoders":
                 self._on_encoders(d.signals, now_ns)
             elif d.name == "ImuYawRate":
@@ -171,9 +191,14 @@ class ControllerNode:
         self.encoders.put(sig, now_ns)
 
     def _check_overrun(self) -> None:
+        # Activations lost since the last tick, as the scheduler counted them on the node's
+        # clock (an over-long tick in real time, a stall in lock-step). CPU time measured by
+        # perf_counter is not used: in lock-step it is not the chair's time.
         st = self.scheduler.task("control").stats
-        if st.exec_last_ns > self._dt_s * 1e9:
-            self._consecutive_overruns += 1
+        missed = st.overruns - self._seen_overruns
+        self._seen_overruns = st.overruns
+        if missed > 0:
+            self._consecutive_overruns += missed
         else:
             self._consecutive_overruns = 0
         if self._consecutive_overruns >= self.cfg.safety.overrun_budget:
@@ -226,6 +251,8 @@ class ControllerNode:
         elif new.state in (NodeState.SAFE_STOP, NodeState.FAULT):
             o = self.odometry
             self._stop_targets = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
+            # A law that failed does not drive the ramp: brake at once.
+            self._stop_braked = new.reason is StopReason.NOT_FINITE
             log.warning("%s: %s", new.state.name, new.reason.name)
         elif new.state is NodeState.DISARMED and prev.state is NodeState.RUNNING:
             log.info("disarmed: %s", new.reason.name)
@@ -235,8 +262,13 @@ class ControllerNode:
         state = self.lifecycle.state
         if state is NodeState.RUNNING:
             return self._track(now_ns)
-        if state is NodeState.SAFE_STOP and self.encoders.fresh(now_ns):
-            return self._ramp_stop()
+        if state is NodeState.SAFE_STOP and self.encoders.fresh(now_ns) and not self._stop_braked:
+            mode, volts = self._ramp_stop()
+            self._stop_braked = mode == MODE_BRAKE
+            return mode, volts
+        # Once braked (ramp done, or no encoder data to ramp on) a stop stays braked: data
+        # that comes back later must not restart the ramp from the old speed.
+        self._stop_braked = state is not NodeState.INIT
         return MODE_BRAKE, (0.0, 0.0)
 
     def _track(self, now_ns: int) -> tuple[int, tuple[float, float]]:
@@ -258,10 +290,7 @@ class ControllerNode:
         self.last_errors = tracking_errors(ref.pose, o.pose)
         if not ok:
             self.counters.not_finite += 1
-            self.lifecycle = step_lifecycle(
-                self.lifecycle,
-                LifecycleInputs(True, True, True, False, trip=StopReason.NOT_FINITE),
-            )
+            self._force_stop(StopReason.NOT_FINITE)
             return MODE_BRAKE, (0.0, 0.0)
         return MODE_VOLTAGE, volts
 
@@ -278,8 +307,14 @@ class ControllerNode:
         ) < 0.1:
             return MODE_BRAKE, (0.0, 0.0)
         wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
-        self.cascade_state, volts = self.cascade.hold(self.cascade_state, t, wheels)
+        try:
+            self.cascade_state, volts = self.cascade.hold(self.cascade_state, t, wheels)
+        except Exception:  # the inner loop is part of the law: never trusted either
+            log.exception("control law raised during the stop ramp; braking")
+            self.counters.not_finite += 1
+            return MODE_BRAKE, (0.0, 0.0)
         if not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
+            self.counters.not_finite += 1
             return MODE_BRAKE, (0.0, 0.0)
         return MODE_VOLTAGE, volts
 
@@ -323,11 +358,17 @@ class ControllerNode:
         if not self._bus_error_logged:
             log.error("CAN bus error: %s; safe stop", text)
             self._bus_error_logged = True
-        if self.lifecycle.state is NodeState.RUNNING:
-            self.lifecycle = step_lifecycle(
-                self.lifecycle,
-                LifecycleInputs(True, True, True, False, trip=StopReason.BUS_ERROR),
-            )
+        self._force_stop(StopReason.BUS_ERROR)
+
+    def _force_stop(self, reason: StopReason) -> None:
+        """Trip now, mid-tick, with the same bookkeeping as a trip found by supervision."""
+        if self.lifecycle.state is not NodeState.RUNNING:
+            return
+        prev = self.lifecycle
+        self.lifecycle = step_lifecycle(
+            self.lifecycle, LifecycleInputs(True, True, True, False, trip=reason))
+        if self.lifecycle.state is not prev.state:
+            self._on_transition(prev, self.clock.now_ns())
 
     # ----------------------------------------------------------------- status frames
     def _send_status(self, now_ns: int) -> None:

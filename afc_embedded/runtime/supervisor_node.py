@@ -39,7 +39,13 @@ class SupervisorScript:
 
 
 class SupervisorNode:
-    def __init__(self, bus: can.BusABC, codec: WheelchairCodec, script: SupervisorScript) -> None:
+    def __init__(
+        self,
+        bus: can.BusABC,
+        codec: WheelchairCodec,
+        script: SupervisorScript,
+        kernel_periodic: bool = False,
+    ) -> None:
         self.bus = bus
         self.codec = codec
         self.script = script
@@ -47,6 +53,11 @@ class SupervisorNode:
         self.send_errors = 0
         self.silent = False  # tests set this to simulate a dead joystick module
         self._t0_ns: int | None = None
+        # Kernel-timed sending (SocketCAN broadcast manager): the node hands the kernel the
+        # 16 frames of one E2E counter cycle and only touches them when the request changes.
+        self.kernel_periodic = kernel_periodic
+        self._task: can.broadcastmanager.CyclicSendTaskABC | None = None
+        self._content: tuple[int, int, int] | None = None
         period = int(codec.cycle_time_s("DriveCommand") * 1e9)
         self.scheduler = FixedRateScheduler(
             "supervisor", [PeriodicTask("drive", period, self._tick)]
@@ -58,24 +69,60 @@ class SupervisorNode:
         if self.silent:
             return
         t = (now_ns - self._t0_ns) / 1e9
-        msg = self.codec.encode(
-            "DriveCommand",
-            {
-                "RunRequest": int(self.script.run_request(t)),
-                "StopRequest": int(self.script.stop_request(t)),
-                "TrajectorySelect": self.script.trajectory_select,
-            },
+        content = (
+            int(self.script.run_request(t)),
+            int(self.script.stop_request(t)),
+            self.script.trajectory_select,
         )
+        if self.kernel_periodic:
+            self._kernel_send(content)
+            return
+        msg = self.codec.encode("DriveCommand", self._signals(content))
         try:
             self.bus.send(msg)
             self.frames_sent += 1
         except (can.CanError, OSError) as e:
-            self.send_errors += 1
-            if self.send_errors == 1:
-                log.error("supervisor: send failed: %s", e)
+            self._send_failed(e)
+
+    @staticmethod
+    def _signals(content: tuple[int, int, int]) -> dict[str, float | int]:
+        run, stop, traj = content
+        return {"RunRequest": run, "StopRequest": stop, "TrajectorySelect": traj}
+
+    def counter_cycle(self, content: tuple[int, int, int]) -> list[can.Message]:
+        """One full E2E counter cycle (counters 0..15) of the same DriveCommand content."""
+        return [
+            self.codec.encode("DriveCommand", self._signals(content), counter=k)
+            for k in range(16)
+        ]
+
+    def _kernel_send(self, content: tuple[int, int, int]) -> None:
+        if content == self._content:
+            return
+        frames = self.counter_cycle(content)
+        try:
+            if self._task is None:
+                period = self.codec.cycle_time_s("DriveCommand")
+                self._task = self.bus.send_periodic(frames, period)
+            else:
+                # An update without SETTIMER: the kernel keeps its place in the sequence, so
+                # the receiver's counter runs on without a gap.
+                self._task.modify_data(frames)  # type: ignore[attr-defined]
+            self._content = content
+        except (can.CanError, OSError, ValueError) as e:
+            self._send_failed(e)
+
+    def _send_failed(self, e: Exception) -> None:
+        self.send_errors += 1
+        if self.send_errors == 1:
+            log.error("supervisor: send failed: %s", e)
 
     def shutdown(self) -> None:
         """Release the run switch and request a stop on the way out."""
+        if self._task is not None:
+            with contextlib.suppress(can.CanError, OSError):
+                self._task.stop()
+            self._task = None
         msg = self.codec.encode(
             "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}
         )

@@ -53,8 +53,13 @@ def netns_support() -> NetnsSupport:
     errors: list[str] = []
     for prefix in _candidates():
         try:
-            r = subprocess.run([*prefix, "sh", "-c", SETUP + " && ip -o link show"],
-                               capture_output=True, text=True, timeout=20, check=False)
+            r = subprocess.run(
+                [*prefix, "sh", "-c", SETUP + " && ip -o link show"],
+                capture_output=True,
+                text=True,
+                timeout=20,
+                check=False,
+            )
         except (OSError, subprocess.TimeoutExpired) as e:
             errors.append(f"{' '.join(prefix)}: {e}")
             continue
@@ -86,6 +91,13 @@ def run_in_netns(
     env: Mapping[str, str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
     """Run ``cmd`` inside a fresh loopback-only namespace; output captured as text."""
-    return subprocess.run(netns_argv(cmd), capture_output=True, text=True, timeout=timeout,
-                          cwd=cwd, env=dict(env) if env is not None else None,
-                          stdin=subprocess.DEVNULL, check=False)
+    return subprocess.run(
+        netns_argv(cmd),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=dict(env) if env is not None else None,
+        stdin=subprocess.DEVNULL,
+        check=False,
+    )

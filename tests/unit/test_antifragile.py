@@ -7,7 +7,7 @@ import math
 from itertools import pairwise
 
 import pytest
-from closed_loop_model import (
+from tests.unit.closed_loop_model import (
     circle_reference,
     curvy_reference,
     mirrored,

@@ -8,7 +8,7 @@ import random
 
 import numpy as np
 import pytest
-from closed_loop_model import ChairModel, wheel_step_response
+from tests.unit.closed_loop_model import ChairModel, wheel_step_response
 from hypothesis import given
 from hypothesis import strategies as st
 

@@ -1,0 +1,60 @@
+"""SocketCAN tier: tests marked ``socketcan`` need a real ``vcan0`` interface.
+
+They are skipped, with a reason that says how to get one, when ``/sys/class/net/vcan0`` does not
+exist (or is down). Run them through ``scripts/vcan-run``, which brings ``vcan0`` up natively or
+boots a QEMU VM whose kernel has vcan:
+
+    scripts/vcan-run -- .venv/bin/python -m pytest -m socketcan tests/socketcan
+
+See docs/socketcan.md.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+VCAN = "vcan0"
+_SYS = Path("/sys/class/net") / VCAN
+
+
+def vcan_skip_reason() -> str | None:
+    """Why socketcan tests cannot run here, or None when vcan0 is usable."""
+    if not _SYS.exists():
+        return f"no {VCAN}: run through scripts/vcan-run"
+    try:
+        state = (_SYS / "operstate").read_text().strip()
+        flags = int((_SYS / "flags").read_text().strip(), 16)
+    except (OSError, ValueError):
+        return None
+    if state == "down" or not flags & 0x1:  # IFF_UP
+        return f"{VCAN} is down: ip link set up {VCAN} (or run through scripts/vcan-run)"
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    reason = vcan_skip_reason()
+    if reason is None:
+        return
+    skip = pytest.mark.skip(reason=reason)
+    for item in items:
+        if item.get_closest_marker("socketcan") is not None:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def vcan_channel() -> str:
+    """The SocketCAN channel name of the tier (``vcan0``)."""
+    return VCAN
+
+
+@pytest.fixture
+def can_utils() -> Iterator[None]:
+    """Skip when Debian's can-utils (candump, cansend, cangen) are not installed."""
+    missing = [t for t in ("candump", "cansend", "cangen") if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"can-utils missing ({', '.join(missing)}): apt-get install -y can-utils")
+    yield
