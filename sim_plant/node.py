@@ -109,14 +109,25 @@ class PlantNode:
         self.state = model.step(self.params, self.state, volts, self.faults.effects, self._dt_s)
 
     def _drain(self, now_ns: int) -> None:
+        got_command = False
+        try:
+            got_command = self._drain_frames(now_ns)
+        finally:
+            # AUTOSAR NO_NEW_DATA: a tick without a command widens the counter window, so
+            # a lost MotorCommand is OK_SOME_LOST (counted), not a WRONG_SEQUENCE error.
+            if not got_command:
+                self.codec.check_no_data("MotorCommand")
+
+    def _drain_frames(self, now_ns: int) -> bool:
+        got_command = False
         for _ in range(MAX_FRAMES_PER_TICK):
             try:
                 msg = self.bus.recv(timeout=0.0)
             except (can.CanError, OSError, ValueError) as e:
                 log.error("plant: receive failed: %s", e)
-                return
+                return got_command
             if msg is None:
-                return
+                return got_command
             self.counters.frames_received += 1
             if self.frame_tap is not None:
                 self.frame_tap(msg)
@@ -127,10 +138,12 @@ class PlantNode:
                 s = d.signals
                 self._cmd = (int(s["Mode"]), float(s["LeftSetpoint"]), float(s["RightSetpoint"]))
                 self._cmd_rx_ns = now_ns
+                got_command = True
                 if self._cmd[0] == MODE_BRAKE:
                     self._timed_out = False
             elif d.name == "FaultInject":
                 self._inject(d.signals)
+        return got_command
 
     def _inject(self, s: dict[str, float]) -> None:
         if int(s.get("ClearAll", 0)) or int(s["FaultType"]) == 0:

@@ -74,11 +74,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--periodic",
-        choices=("auto", "kernel", "task"),
-        default="auto",
-        help="how DriveCommand is timed: 'kernel' = SocketCAN broadcast manager (the kernel "
-        "sends the 16-frame E2E counter cycle), 'task' = this process's scheduler; "
-        "auto = kernel on SocketCAN (default)",
+        choices=("task", "kernel"),
+        default="task",
+        help="how DriveCommand is timed: 'task' (default) = this process's fixed-rate "
+        "scheduler; 'kernel' = the SocketCAN broadcast manager sends the 16-frame E2E "
+        "counter cycle. With 'kernel' a hung (not dead) process keeps a valid stream "
+        "alive, so it is for bring-up and tests, never for a real HMI module",
     )
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -104,9 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
     clock = MonotonicClock()
-    kernel = args.periodic == "kernel" or (
-        args.periodic == "auto" and kw.get("interface") == "socketcan"
-    )
+    kernel = args.periodic == "kernel"
     node = SupervisorNode(bus, codec, script, kernel_periodic=kernel)
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:

@@ -46,6 +46,8 @@ MODE_BRAKE, MODE_VOLTAGE = 0, 1
 DRIVER_FAULT, DRIVER_TIMEOUT = 2, 1
 CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
 MAX_FRAMES_PER_TICK = 256
+# Consecutive agreeing DriveCommand frames (20 ms each) before a run/release counts.
+ARM_DEBOUNCE = 3
 # Protected streams sent once per control period: NO_NEW_DATA is checked for them per tick.
 SENSOR_STREAMS = ("WheelEncoders", "ImuYawRate")
 
@@ -107,6 +109,9 @@ class ControllerNode:
         self.last_errors = (0.0, 0.0, 0.0)
         self.last_volts = (0.0, 0.0)
         self._bus_error_logged = False
+        self._drive_key: tuple[int, int] = (0, 0)
+        self._drive_streak = 0
+        self._drive_confirmed: tuple[int, int] | None = None
         # Optional observer of every frame received and sent (the --log file).
         self.frame_tap: Callable[[can.Message], None] | None = None
         period_ns = int(round(r.control_period_s * 1e9))
@@ -169,12 +174,17 @@ class ControllerNode:
             elif d.name == "ImuYawRate":
                 self.gyro.put(d.signals, now_ns)
             elif d.name == "DriveCommand":
-                self.drive.put(d.signals, now_ns)
+                self._on_drive(d.signals, now_ns)
             elif d.name == "PlantStatus":
                 self.plant_status.put(d.signals, now_ns)
         self.counters.rx_backlog += 1
 
     def _on_encoders(self, sig: dict[str, float], now_ns: int) -> None:
+        if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:
+            # After a stale period (a restarted plant counts from 0 again) the first sample
+            # is a new reference, not a displacement: keep the pose, drop the old counts.
+            self.odometry = OdometryState(self.odometry.pose)
+            self._last_enc_counter = None
         counter = int(sig["E2E_Counter"])
         # The sample interval comes from the sender's counter, not our receive time: receive
         # jitter across processes must not become speed noise.
@@ -189,6 +199,21 @@ class ControllerNode:
             self.counters.plausibility += 1
             self._trip = StopReason.PLAUSIBILITY
         self.encoders.put(sig, now_ns)
+
+    def _on_drive(self, sig: dict[str, float], now_ns: int) -> None:
+        # Debounce the arming input: a run/release value counts only after ARM_DEBOUNCE
+        # consecutive accepted frames agree, so one random frame that happens to pass the
+        # CRC and the counter check (about 1e-4 of random frames) cannot arm the chair.
+        # Releasing while RUNNING still stops at once (see _lifecycle_inputs).
+        key = (int(sig.get("RunRequest", 0)), int(sig.get("StopRequest", 0)))
+        if not self.drive.fresh(now_ns):
+            self._drive_confirmed = None  # a stream that comes back starts unconfirmed
+            self._drive_streak = 0
+        self._drive_streak = self._drive_streak + 1 if key == self._drive_key else 1
+        self._drive_key = key
+        if self._drive_streak >= ARM_DEBOUNCE:
+            self._drive_confirmed = key
+        self.drive.put(sig, now_ns)
 
     def _check_overrun(self) -> None:
         # Activations lost since the last tick, as the scheduler counted them on the node's
@@ -221,10 +246,17 @@ class ControllerNode:
             t_ref = (now_ns - self._arm_ns) / 1e9
             done = t_ref > self.trajectory.duration_s + self.cfg.safety.end_hold_s
         dv = self.drive.values if drive_ok else {}
+        run = bool(dv.get("RunRequest", 0))
+        if self.lifecycle.state is not NodeState.RUNNING:
+            # Arming and releasing use the debounced value; an unconfirmed stream counts as
+            # absent. While RUNNING the raw value is used: a release stops at once.
+            confirmed = self._drive_confirmed
+            drive_ok = drive_ok and confirmed is not None
+            run = drive_ok and confirmed is not None and bool(confirmed[0])
         return LifecycleInputs(
             sensors_fresh=enc_ok and gyro_ok,
             drive_fresh=drive_ok,
-            run_request=bool(dv.get("RunRequest", 0)),
+            run_request=run,
             stop_request=bool(dv.get("StopRequest", 0)),
             trip=trip,
             trajectory_done=done,
@@ -245,6 +277,7 @@ class ControllerNode:
             selected = int(self.drive.values.get("TrajectorySelect", 0))
             self.trajectory = self._trajectory_for(selected)
             self._arm_ns = now_ns
+            self._bus_error_logged = False
             self.cascade_state = self.cascade.initial_state()
             log.info("armed: tracking %s (%.1f s)", getattr(self.trajectory, "name", "?"),
                      self.trajectory.duration_s)

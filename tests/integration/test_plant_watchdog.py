@@ -103,6 +103,7 @@ def test_plant_killed_and_restarted(rig_factory: RigFactory) -> None:
     first_zero = next(c for c in rig.commands_after(last_enc) if c.zero)
     assert first_zero.t_ns - last_enc <= 4 * T_NS
     rig.run_for(1.0)
+    belief_before = rig.controller.odometry.pose
     # Restart: a new plant node at the same place, at rest, its encoder counts from zero.
     s = rig.plant.state
     old_proxy = rig.plant_proxy
@@ -123,6 +124,10 @@ def test_plant_killed_and_restarted(rig_factory: RigFactory) -> None:
     assert after and all(c.zero for c in after)
     p = rig.plant.state.pose
     assert abs(p.x_m - rest.x_m) < 1e-6 and abs(p.y_m - rest.y_m) < 1e-6
+    # The restarted encoders count from zero: the first sample is a new reference, so the
+    # controller's belief of where the chair is does not jump.
+    b = rig.controller.odometry.pose
+    assert abs(b.x_m - belief_before.x_m) < 1e-3 and abs(b.y_m - belief_before.y_m) < 1e-3
     assert rig.plant.counters.ticks > 150
     assert t_restart < rig.now_ns
     rig.arm(max_s=0.5)
