@@ -43,26 +43,33 @@ def silence(trials: int, rnd: random.Random) -> None:
         nonzero += tr.nonzero_after
     q = statistics.quantiles(lat, n=20)
     print(f"[1] encoder silence, {trials} trials (random onset 0.2-5 s, plant phase 0-10 ms)")
-    print(f"    first zero command after last good frame: min {min(lat):.2f} ms, median "
-          f"{statistics.median(lat):.2f} ms, p95 {q[-1]:.2f} ms, max {max(lat):.2f} ms "
-          f"(limit {4 * T_NS / 1e6:.0f} ms)")
+    print(
+        f"    first zero command after last good frame: min {min(lat):.2f} ms, median "
+        f"{statistics.median(lat):.2f} ms, p95 {q[-1]:.2f} ms, max {max(lat):.2f} ms "
+        f"(limit {4 * T_NS / 1e6:.0f} ms)"
+    )
     print(f"    trials over the limit: {bad}; non-zero commands after the stop: {nonzero}")
 
 
 def losses(trials: int, rnd: random.Random) -> None:
     print(f"[2] consecutive lost encoder frames, {trials} trials each")
     for n in (2, 3):
-        res = [lost_frames_trial(n, rnd.uniform(0.3, 3.0), rnd.randrange(0, T_NS))
-               for _ in range(trials)]
+        res = [
+            lost_frames_trial(n, rnd.uniform(0.3, 3.0), rnd.randrange(0, T_NS))
+            for _ in range(trials)
+        ]
         trips = sum(r.tripped for r in res)
         lost = sum(r.some_lost for r in res)
-        print(f"    {n} lost: {trips}/{trials} tripped; OK_SOME_LOST frames {lost}; "
-              f"WRONG_SEQUENCE {sum(r.wrong_sequence for r in res)}")
+        print(
+            f"    {n} lost: {trips}/{trials} tripped; OK_SOME_LOST frames {lost}; "
+            f"WRONG_SEQUENCE {sum(r.wrong_sequence for r in res)}"
+        )
 
 
 def frame_loss(minutes: float) -> None:
-    rig = Rig(faults=[FaultSpec(type=FaultType.FRAME_DROP, probability=0.01)], seed=42,
-              record=False)
+    rig = Rig(
+        faults=[FaultSpec(type=FaultType.FRAME_DROP, probability=0.01)], seed=42, record=False
+    )
     names = ("WheelEncoders", "ImuYawRate")
     ids = {rig.controller.codec.frame_id(n): n for n in names}
     seen: dict[str, list[int]] = {n: [] for n in names}
@@ -86,16 +93,20 @@ def frame_loss(minutes: float) -> None:
         else:
             false_stops += 1
             print(f"    false stop at {rig.now_ns / 1e9:.2f} s: {lc.reason.name}")
-    print(f"[3] 1 % loss of every plant frame, {rig.now_ns / 60e9:.1f} simulated minutes, "
-          f"{laps} circuits (re-armed after each): false stops {false_stops}")
+    print(
+        f"[3] 1 % loss of every plant frame, {rig.now_ns / 60e9:.1f} simulated minutes, "
+        f"{laps} circuits (re-armed after each): false stops {false_stops}"
+    )
     c = rig.controller.codec.counters
     for n in names:
         dropped = rig.plant.counters.ticks - rig.plant_proxy.sent_of(n)
         s = seen[n]
         gaps = sum((b - a) % 16 - 1 for a, b in itertools.pairwise(s))
-        print(f"    {n}: dropped by the plant {dropped}, lost per the receiver's counters "
-              f"{gaps}, OK_SOME_LOST {c[(n, FrameClass.OK_SOME_LOST)]}, WRONG_SEQUENCE "
-              f"{c[(n, FrameClass.WRONG_SEQUENCE)]}")
+        print(
+            f"    {n}: dropped by the plant {dropped}, lost per the receiver's counters "
+            f"{gaps}, OK_SOME_LOST {c[(n, FrameClass.OK_SOME_LOST)]}, WRONG_SEQUENCE "
+            f"{c[(n, FrameClass.WRONG_SEQUENCE)]}"
+        )
     print(f"    plant frames dropped in total (all ids) {rig.plant.counters.frames_dropped}")
     rig.close()
 
@@ -130,12 +141,15 @@ def corruption(random_frames: int, rnd: random.Random) -> None:
                 data_only += not any(8 <= b < 12 for b in bits)
                 rx.reset_receivers([name])
                 rx.decode(prime)
-                r = rx.decode(can.Message(arbitration_id=prime.arbitration_id,
-                                          is_extended_id=False, data=d))
+                r = rx.decode(
+                    can.Message(arbitration_id=prime.arbitration_id, is_extended_id=False, data=d)
+                )
                 accepted += r.accepted
-        print(f"    {name}: {16 * len(flips)} flipped frames; CRC passed "
-              f"1-bit {passed[1]}, 2-bit {passed[2]}, 3-bit {passed[3]} ({data_only} without a "
-              f"flipped counter bit); accepted {accepted}")
+        print(
+            f"    {name}: {16 * len(flips)} flipped frames; CRC passed "
+            f"1-bit {passed[1]}, 2-bit {passed[2]}, 3-bit {passed[3]} ({data_only} without a "
+            f"flipped counter bit); accepted {accepted}"
+        )
     for name in sorted(PROTECTED_MESSAGES):
         rx = WheelchairCodec.from_dbc()
         fid = rx.frame_id(name)
@@ -144,13 +158,16 @@ def corruption(random_frames: int, rnd: random.Random) -> None:
             # Steady state: a genuine frame every time, then one random frame.
             if name in values:
                 rx.decode(tx.encode(name, values[name], counter=i % 16))
-            acc = rx.decode(can.Message(arbitration_id=fid, is_extended_id=False,
-                                        data=rnd.randbytes(8))).accepted
+            acc = rx.decode(
+                can.Message(arbitration_id=fid, is_extended_id=False, data=rnd.randbytes(8))
+            ).accepted
             accepted += acc
             if acc:
                 rx.reset_receivers([name])
-        print(f"    {name}: {random_frames} random frames, accepted {accepted} "
-              f"({accepted / random_frames:.2e} per frame)")
+        print(
+            f"    {name}: {random_frames} random frames, accepted {accepted} "
+            f"({accepted / random_frames:.2e} per frame)"
+        )
 
 
 def main() -> None:

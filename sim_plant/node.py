@@ -84,13 +84,17 @@ class PlantNode:
         self._motion_started_s: float | None = None
         self._pending: list[tuple[int, can.Message]] = []
         self.frame_tap: Callable[[can.Message], None] | None = None
-        period_ns = int(round(self._dt_s * 1e9))
+        period_ns = round(self._dt_s * 1e9)
         self.scheduler = FixedRateScheduler(
             "plant",
             [
                 PeriodicTask("physics", period_ns, self._tick),
-                PeriodicTask("status", int(codec.cycle_time_s("PlantStatus") * 1e9),
-                             self._send_status, offset_ns=period_ns // 2),
+                PeriodicTask(
+                    "status",
+                    int(codec.cycle_time_s("PlantStatus") * 1e9),
+                    self._send_status,
+                    offset_ns=period_ns // 2,
+                ),
             ],
         )
 
@@ -154,8 +158,12 @@ class PlantNode:
         wheels = self.codec.choices("FaultInject", "Wheel")
         try:
             spec = FaultSpec.from_inject(
-                types[int(s["FaultType"])], wheels.get(int(s["Wheel"]), "LEFT"),
-                float(s["Amplitude"]), self.t_s + float(s["Onset"]), float(s["Duration"]))
+                types[int(s["FaultType"])],
+                wheels.get(int(s["Wheel"]), "LEFT"),
+                float(s["Amplitude"]),
+                self.t_s + float(s["Onset"]),
+                float(s["Duration"]),
+            )
         except (KeyError, ValueError) as e:
             log.warning("plant: FaultInject rejected: %s", e)
             return
@@ -202,22 +210,35 @@ class PlantNode:
         st = self.state
         counts, self.sensor = self.faults.read_encoders(st, self.sensor, self.rng)
         if counts is not None:
-            self._emit(now_ns, "WheelEncoders", {"LeftCount": counts[0] % COUNT_MODULUS,
-                                                 "RightCount": counts[1] % COUNT_MODULUS})
+            self._emit(
+                now_ns,
+                "WheelEncoders",
+                {"LeftCount": counts[0] % COUNT_MODULUS, "RightCount": counts[1] % COUNT_MODULUS},
+            )
         effects = self.faults.effects(st.t_s, st)
         rate, self.sensor = self.faults.read_gyro(st, effects, self.sensor, self.rng)
         rate = max(-YAW_RATE_LIMIT, min(YAW_RATE_LIMIT, rate))
         self._emit(now_ns, "ImuYawRate", {"YawRate": rate})
-        self._emit(now_ns, "SimTruth", {"TruthX": _clip(st.x_m, 32.0),
-                                        "TruthY": _clip(st.y_m, 32.0),
-                                        "TruthHeading": _wrap(st.phi_rad)})
+        self._emit(
+            now_ns,
+            "SimTruth",
+            {
+                "TruthX": _clip(st.x_m, 32.0),
+                "TruthY": _clip(st.y_m, 32.0),
+                "TruthHeading": _wrap(st.phi_rad),
+            },
+        )
 
     def _send_status(self, now_ns: int) -> None:
-        self._emit(now_ns, "PlantStatus", {
-            "DriverState": self.driver_state,
-            "ActiveFaults": self.faults.active_flags(self.t_s) & 0xFFFF,
-            "CommandErrors": min(self.codec.e2e_error_count(), 65535),
-        })
+        self._emit(
+            now_ns,
+            "PlantStatus",
+            {
+                "DriverState": self.driver_state,
+                "ActiveFaults": self.faults.active_flags(self.t_s) & 0xFFFF,
+                "CommandErrors": min(self.codec.e2e_error_count(), 65535),
+            },
+        )
 
     def _emit(self, now_ns: int, name: str, values: dict[str, float | int]) -> None:
         try:

@@ -83,7 +83,9 @@ class ControllerNode:
         self._trajectory_for = trajectory_for
         self.trajectory = trajectory_for(0)
         g, s, r = config.geometry, config.safety, config.rates
-        self._odo_params = OdometryParams(g.wheel_radius_m, g.half_track_m, g.encoder_counts_per_rev)
+        self._odo_params = OdometryParams(
+            g.wheel_radius_m, g.half_track_m, g.encoder_counts_per_rev
+        )
         start = initial_pose or self.trajectory.start_pose
         self.odometry = OdometryState(start)
         self._initial_pose = start
@@ -114,15 +116,23 @@ class ControllerNode:
         self._drive_confirmed: tuple[int, int] | None = None
         # Optional observer of every frame received and sent (the --log file).
         self.frame_tap: Callable[[can.Message], None] | None = None
-        period_ns = int(round(r.control_period_s * 1e9))
+        period_ns = round(r.control_period_s * 1e9)
         self.scheduler = FixedRateScheduler(
             "controller",
             [
                 PeriodicTask("control", period_ns, self._control_tick),
-                PeriodicTask("status", int(codec.cycle_time_s("ControllerStatus") * 1e9),
-                             self._send_status, offset_ns=period_ns // 2),
-                PeriodicTask("tracking", int(codec.cycle_time_s("TrackingState") * 1e9),
-                             self._send_tracking, offset_ns=period_ns // 2),
+                PeriodicTask(
+                    "status",
+                    int(codec.cycle_time_s("ControllerStatus") * 1e9),
+                    self._send_status,
+                    offset_ns=period_ns // 2,
+                ),
+                PeriodicTask(
+                    "tracking",
+                    int(codec.cycle_time_s("TrackingState") * 1e9),
+                    self._send_tracking,
+                    offset_ns=period_ns // 2,
+                ),
             ],
         )
 
@@ -279,8 +289,11 @@ class ControllerNode:
             self._arm_ns = now_ns
             self._bus_error_logged = False
             self.cascade_state = self.cascade.initial_state()
-            log.info("armed: tracking %s (%.1f s)", getattr(self.trajectory, "name", "?"),
-                     self.trajectory.duration_s)
+            log.info(
+                "armed: tracking %s (%.1f s)",
+                getattr(self.trajectory, "name", "?"),
+                self.trajectory.duration_s,
+            )
         elif new.state in (NodeState.SAFE_STOP, NodeState.FAULT):
             o = self.odometry
             self._stop_targets = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
@@ -335,9 +348,11 @@ class ControllerNode:
         t = WheelSpeeds(_toward_zero(t.left_radps, step), _toward_zero(t.right_radps, step))
         self._stop_targets = t
         o = self.odometry
-        if t.left_radps == 0.0 and t.right_radps == 0.0 and max(
-            abs(o.wheel_left_radps), abs(o.wheel_right_radps)
-        ) < 0.1:
+        if (
+            t.left_radps == 0.0
+            and t.right_radps == 0.0
+            and max(abs(o.wheel_left_radps), abs(o.wheel_right_radps)) < 0.1
+        ):
             return MODE_BRAKE, (0.0, 0.0)
         wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
         try:
@@ -363,11 +378,15 @@ class ControllerNode:
         self._send("MotorCommand", {"Mode": mode, "LeftSetpoint": left, "RightSetpoint": right})
         ref = self.last_reference
         if self.lifecycle.state is NodeState.RUNNING and ref is not None:
-            self._send("ReferenceState", {
-                "RefTime": min(ref.t_s, 655.0),
-                "RefX": _clip(ref.x_m, 32.0), "RefY": _clip(ref.y_m, 32.0),
-                "RefHeading": _clip(ref.phi_rad, math.pi),
-            })
+            self._send(
+                "ReferenceState",
+                {
+                    "RefTime": min(ref.t_s, 655.0),
+                    "RefX": _clip(ref.x_m, 32.0),
+                    "RefY": _clip(ref.y_m, 32.0),
+                    "RefHeading": _clip(ref.phi_rad, math.pi),
+                },
+            )
 
     def _send(self, name: str, values: dict[str, float | int]) -> None:
         try:
@@ -399,38 +418,55 @@ class ControllerNode:
             return
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(
-            self.lifecycle, LifecycleInputs(True, True, True, False, trip=reason))
+            self.lifecycle, LifecycleInputs(True, True, True, False, trip=reason)
+        )
         if self.lifecycle.state is not prev.state:
             self._on_transition(prev, self.clock.now_ns())
 
     # ----------------------------------------------------------------- status frames
     def _send_status(self, now_ns: int) -> None:
         st = self.scheduler.task("control").stats
-        self._send("ControllerStatus", {
-            "NodeState": int(self.lifecycle.state),
-            "ActiveController": CONTROLLER_IDS[self.cfg.controller],
-            "StopReason": int(self.lifecycle.reason),
-            "E2EErrors": min(self.codec.e2e_error_count(), 65535),
-            "Overruns": min(self.scheduler.overruns(), 255),
-            "LastCycleTime": min(st.exec_last_ns / 1e6, 25.0),
-        })
+        self._send(
+            "ControllerStatus",
+            {
+                "NodeState": int(self.lifecycle.state),
+                "ActiveController": CONTROLLER_IDS[self.cfg.controller],
+                "StopReason": int(self.lifecycle.reason),
+                "E2EErrors": min(self.codec.e2e_error_count(), 65535),
+                "Overruns": min(self.scheduler.overruns(), 255),
+                "LastCycleTime": min(st.exec_last_ns / 1e6, 25.0),
+            },
+        )
 
     def _send_tracking(self, now_ns: int) -> None:
         p = self.odometry.pose
         x_e, y_e, phi_e = self.last_errors
-        self._send("TrackingState", {"Page": 0, "PoseX": _clip(p.x_m, 32.0),
-                                     "PoseY": _clip(p.y_m, 32.0),
-                                     "Heading": _clip(p.phi_rad, math.pi)})
-        self._send("TrackingState", {"Page": 1, "XError": _clip(x_e, 32.0),
-                                     "YError": _clip(y_e, 32.0),
-                                     "HeadingError": _clip(phi_e, math.pi)})
+        self._send(
+            "TrackingState",
+            {
+                "Page": 0,
+                "PoseX": _clip(p.x_m, 32.0),
+                "PoseY": _clip(p.y_m, 32.0),
+                "Heading": _clip(p.phi_rad, math.pi),
+            },
+        )
+        self._send(
+            "TrackingState",
+            {
+                "Page": 1,
+                "XError": _clip(x_e, 32.0),
+                "YError": _clip(y_e, 32.0),
+                "HeadingError": _clip(phi_e, math.pi),
+            },
+        )
 
     # ----------------------------------------------------------------- shutdown
     def shutdown(self, frames: int = 3) -> None:
         """Send brake commands before the process goes away (Ctrl-C, end of run)."""
         for _ in range(frames):
-            self._send("MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0,
-                                        "RightSetpoint": 0.0})
+            self._send(
+                "MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0, "RightSetpoint": 0.0}
+            )
 
 
 def _toward_zero(x: float, step: float) -> float:

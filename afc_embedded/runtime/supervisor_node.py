@@ -92,8 +92,7 @@ class SupervisorNode:
     def counter_cycle(self, content: tuple[int, int, int]) -> list[can.Message]:
         """One full E2E counter cycle (counters 0..15) of the same DriveCommand content."""
         return [
-            self.codec.encode("DriveCommand", self._signals(content), counter=k)
-            for k in range(16)
+            self.codec.encode("DriveCommand", self._signals(content), counter=k) for k in range(16)
         ]
 
     def _kernel_send(self, content: tuple[int, int, int]) -> None:

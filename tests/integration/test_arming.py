@@ -28,7 +28,7 @@ def _released_and_silent(rig: Rig) -> int:
 def test_one_valid_run_frame_does_not_arm(rig_factory: RigFactory) -> None:
     rig = rig_factory()
     counter = _released_and_silent(rig) % 16
-    run = {"RunRequest": 1, "StopRequest": 0, "TrajectorySelect": 0}
+    run: dict[str, float | int] = {"RunRequest": 1, "StopRequest": 0, "TrajectorySelect": 0}
     for k in range(ARM_DEBOUNCE - 1):
         rig.send("DriveCommand", run, counter=(counter + k) % 16)
         rig.run_for(0.02)
@@ -38,7 +38,7 @@ def test_one_valid_run_frame_does_not_arm(rig_factory: RigFactory) -> None:
     assert rig.controller.drive.values["RunRequest"] == 1
     rig.send("DriveCommand", run, counter=(counter + ARM_DEBOUNCE - 1) % 16)
     rig.run_for(0.02)
-    assert rig.state() is NodeState.RUNNING  # type: ignore[comparison-overlap]
+    assert rig.state() is NodeState.RUNNING
 
 
 def test_release_while_running_stops_on_the_first_frame(rig_factory: RigFactory) -> None:

@@ -411,7 +411,8 @@ def test_law_nan_or_raise_gives_zero_commands(
 
 
 def test_law_raising_during_the_stop_ramp_does_not_crash(
-        rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
     rig = rig_factory()
     rig.arm()
     rig.run_for(1.0)

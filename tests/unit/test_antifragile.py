@@ -7,12 +7,6 @@ import math
 from itertools import pairwise
 
 import pytest
-from tests.unit.closed_loop_model import (
-    circle_reference,
-    curvy_reference,
-    mirrored,
-    simulate,
-)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -26,6 +20,12 @@ from afc_embedded.control.regime import (
     regime_weight_target,
 )
 from afc_embedded.control.types import Measured, Pose, ReferenceSample
+from tests.unit.closed_loop_model import (
+    circle_reference,
+    curvy_reference,
+    mirrored,
+    simulate,
+)
 
 DT = 0.05
 LAW = AntifragileOuterLoop()

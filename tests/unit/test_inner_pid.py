@@ -8,7 +8,6 @@ import random
 
 import numpy as np
 import pytest
-from tests.unit.closed_loop_model import ChairModel, wheel_step_response
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -17,6 +16,7 @@ from afc_embedded.control.inner_pid import (
     SingularPerturbationPid,
     SingularPerturbationPidParams,
 )
+from tests.unit.closed_loop_model import ChairModel, wheel_step_response
 
 CHAIR = ChairModel()
 J_COMMON = CHAIR.m_diag + CHAIR.m_off  # both wheels together (translation)
