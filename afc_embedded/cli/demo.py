@@ -47,6 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, default="antifragile")
     p.add_argument("--trajectory", default="artemic", help="artemic (default) or figure-eight")
     p.add_argument(
+        "--waypoints",
+        metavar="FILE",
+        help="track your own route: CSV (x,y,theta per line) or TOML waypoints file",
+    )
+    p.add_argument(
         "--scale",
         type=positive_float,
         default=1.0,
@@ -112,7 +117,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(args.config) if args.config else ControllerConfig()
         cfg = replace(
-            cfg, controller=args.controller, trajectory=args.trajectory, trajectory_scale=args.scale
+            cfg,
+            controller=args.controller,
+            trajectory="waypoints" if args.waypoints else args.trajectory,
+            waypoints_file=args.waypoints,
+            trajectory_scale=args.scale,
         ).validate("command line")
         loop = ClosedLoop(
             LoopOptions(

@@ -53,3 +53,15 @@ def test_plot_is_a_png(demo_run: tuple[Path, str, dict[str, object]]) -> None:
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 20_000  # a drawn figure, not an empty canvas
     assert "afc-demo.png" in stdout
+
+
+def test_demo_tracks_a_user_waypoints_file(tmp_path: Path) -> None:
+    route = Path(__file__).resolve().parents[2] / "examples" / "corridor.csv"
+    r = run_script("afc-demo", "--waypoints", str(route), "--json", "r.json", "--no-plot",
+                   "--no-progress", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["trajectory"] == "waypoints"
+    assert rep["stop_reason"] == "TRAJECTORY_DONE"
+    assert rep["rmse_position_m"] <= 0.05 and rep["rmse_heading_rad"] <= 0.10
+    assert not (tmp_path / "afc-demo.png").exists()

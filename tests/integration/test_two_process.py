@@ -49,7 +49,10 @@ def _rt_args() -> list[str]:
 def _run(*args: str, timeout: float, save: Path) -> dict[str, Any]:
     sup = netns_support()
     if not sup.usable:
-        pytest.skip(f"no private network namespace for the udp_multicast bus: {sup.reason}")
+        why = f"no private network namespace for the udp_multicast bus: {sup.reason}"
+        if os.environ.get("AFC_REQUIRE_NETNS") == "1":
+            pytest.fail(f"AFC_REQUIRE_NETNS=1 but {why}")  # CI: must run, not skip
+        pytest.skip(why)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
     env.setdefault("MPLBACKEND", "Agg")

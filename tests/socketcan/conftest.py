@@ -11,6 +11,7 @@ See docs/socketcan.md.
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -39,6 +40,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     reason = vcan_skip_reason()
     if reason is None:
         return
+    if os.environ.get("AFC_REQUIRE_SOCKETCAN") == "1":
+        # CI sets this inside the VM: there a missing vcan0 is a failure, not a skip.
+        raise pytest.UsageError(f"AFC_REQUIRE_SOCKETCAN=1 but {reason}")
     skip = pytest.mark.skip(reason=reason)
     for item in items:
         if item.get_closest_marker("socketcan") is not None:
