@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="outer-loop rate in Hz; the control rate must be a multiple (default 20)",
     )
     g.add_argument(
-        "--config", metavar="TOML", help="configuration file (see docs/configuration.md)"
+        "--config", metavar="TOML", help="TOML configuration file (every key: examples/chair.toml)"
     )
     g.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     r = p.add_argument_group("run")

@@ -67,9 +67,25 @@ def open_bus(
         bus = can.Bus(**kw)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as e:
         what = ", ".join(f"{k}={v}" for k, v in kwargs.items()) or "python-can defaults"
-        raise BusOpenError(f"cannot open CAN bus ({what}): {e}") from None
+        raise BusOpenError(f"cannot open CAN bus ({what}): {e}{_hint(kw, e)}") from None
     return bus
 
 
 def describe(kwargs: dict[str, Any]) -> str:
     return " ".join(f"{k}={v}" for k, v in kwargs.items()) or "python-can defaults"
+
+
+def _hint(kw: dict[str, Any], e: Exception) -> str:
+    """What to do about the two SocketCAN failures every new user meets."""
+    if kw.get("interface") != "socketcan":
+        return ""
+    errno = getattr(e, "errno", None)
+    text = str(e)
+    if errno == 97 or "Address family not supported" in text:
+        return ("; this kernel has no SocketCAN: run through scripts/vcan-run, or use "
+                "-i virtual / -i udp_multicast")  # fmt: skip
+    if errno == 19 or "No such device" in text:
+        ch = kw.get("channel", "vcan0")
+        return (f"; {ch} does not exist: sudo modprobe vcan && sudo ip link add dev {ch} "
+                f"type vcan && sudo ip link set up {ch}")  # fmt: skip
+    return ""
