@@ -368,10 +368,12 @@ class ControllerNode:
 
     def _send_motor(self, mode: int, volts: tuple[float, float]) -> None:
         lim = 24.0
+        # Last line of defence: clamping a NaN with min/max would yield a full-scale
+        # set-point, so anything non-finite becomes a brake command here.
+        if mode == MODE_BRAKE or not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
+            mode, volts = MODE_BRAKE, (0.0, 0.0)
         left = max(-lim, min(lim, volts[0]))
         right = max(-lim, min(lim, volts[1]))
-        if mode == MODE_BRAKE:
-            left = right = 0.0
         self.last_volts = (left, right)
         if left != 0.0 or right != 0.0:
             self.counters.nonzero_commands += 1
