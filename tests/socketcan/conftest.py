@@ -62,3 +62,16 @@ def can_utils() -> Iterator[None]:
     if missing:
         pytest.skip(f"can-utils missing ({', '.join(missing)}): apt-get install -y can-utils")
     yield
+
+
+@pytest.fixture(scope="session")
+def can_utils_session() -> Iterator[None]:
+    """``can_utils`` for module- and session-scoped fixtures (the node scenarios); with
+    AFC_REQUIRE_SOCKETCAN=1 (CI, in the VM) missing can-utils fail instead of skipping."""
+    missing = [t for t in ("candump", "cansend", "cangen") if shutil.which(t) is None]
+    if missing:
+        why = f"can-utils missing ({', '.join(missing)}): apt-get install -y can-utils"
+        if os.environ.get("AFC_REQUIRE_SOCKETCAN") == "1":
+            pytest.fail(f"AFC_REQUIRE_SOCKETCAN=1 but {why}")
+        pytest.skip(why)
+    yield

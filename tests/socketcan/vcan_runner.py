@@ -1,0 +1,635 @@
+"""Helpers of the socketcan node tier: node processes, can-utils, a bus monitor, log analysis.
+
+Used by ``tests/socketcan/test_nodes_on_vcan.py``. Everything the tests judge comes from the
+bus: the nodes run as their real console scripts (``afc-sim-plant``, ``afc-controller``,
+``afc-supervisor --periodic kernel``) on ``vcan0``, ``candump`` (Debian's can-utils) records
+the traffic, and the TESTER (this process) reads only ControllerStatus and PlantStatus live,
+through a kernel-filtered python-can socket, to sequence the scenario. Tracking, frame periods
+and stop times are computed afterwards from the candump recordings.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import os
+import re
+import shutil
+import signal
+import statistics
+import subprocess
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, cast
+
+import can
+import cantools
+from cantools.database.can import Database
+
+from afc_embedded.protocol.codec import WheelchairCodec, default_dbc_location
+from afc_embedded.runtime.lifecycle import NodeState, StopReason
+from afc_embedded.runtime.scorer import TruthScorer
+from tests.cli_helpers import script_argv
+from tests.integration.two_process_runner import _die_with_parent, cpu_seconds, period_stats
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+VM_CONFIG = HERE / "vm-controller.toml"
+CHANNEL = "vcan0"
+# The plant's own MotorCommand watchdog in this tier (default 0.05 s; see the test module).
+PLANT_COMMAND_TIMEOUT_S = 0.3
+SUPERVISOR_ARM_AFTER_S = 1.0
+STATE_TIMEOUT_STOP = 1  # PlantStatus.DriverState COMMAND_TIMEOUT_STOP
+MODE_BRAKE, MODE_VOLTAGE = 0, 1
+# Start-up of a Python node in the VM: 5-7 s per heavy import, two or three nodes at once.
+NODE_START_TIMEOUT_S = 150.0
+
+ID_DRIVE, ID_MOTOR, ID_ENC, ID_GYRO = 0x010, 0x020, 0x030, 0x031
+ID_PLANT_STATUS, ID_CTL_STATUS, ID_TRACKING, ID_REF, ID_TRUTH = 0x040, 0x041, 0x100, 0x120, 0x700
+
+
+# --------------------------------------------------------------------------- frames on file
+@dataclass(frozen=True, slots=True)
+class Frame:
+    ts: float  # kernel receive time of candump's socket (CLOCK_REALTIME), s
+    can_id: int
+    data: bytes
+    line: str  # as candump printed it (-L: replayable by cansend after the interface)
+
+
+_LOG_RE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#([0-9A-Fa-f]*)\s*$")
+_T_RE = re.compile(
+    r"^\s*\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})\s+\[(\d+)\]\s*((?:[0-9A-Fa-f]{2}\s*)*)$"
+)
+
+
+def parse_candump_log(path: Path) -> list[Frame]:
+    """A ``candump -L`` file: ``(1700000000.123456) vcan0 030#4B01...``. Remote/error frames
+    and lines that are not frames are skipped."""
+    out: list[Frame] = []
+    for line in path.read_text(errors="replace").splitlines():
+        m = _LOG_RE.match(line)
+        if m:
+            out.append(Frame(float(m[1]), int(m[3], 16), bytes.fromhex(m[4]), line))
+    return out
+
+
+def parse_candump_t(path: Path) -> list[Frame]:
+    """A ``candump -t a`` file: `` (1700000000.123456)  vcan0  030   [8]  4B 01 ...``."""
+    out: list[Frame] = []
+    for line in path.read_text(errors="replace").splitlines():
+        m = _T_RE.match(line)
+        if m:
+            data = bytes.fromhex(m[5].replace(" ", ""))
+            out.append(Frame(float(m[1]), int(m[3], 16), data, line))
+    return out
+
+
+def frame_text(can_id: int, data: bytes) -> str:
+    """cansend's ``ID#DATA`` for a standard frame."""
+    return f"{can_id:03X}#{data.hex().upper()}"
+
+
+_DB: Database | None = None
+
+
+def dbc() -> Database:
+    """The project's DBC as cantools loads it (no E2E: for reading a recording)."""
+    global _DB  # noqa: PLW0603
+    if _DB is None:
+        _DB = cast(Database, cantools.database.load_file(default_dbc_location()))
+    return _DB
+
+
+def raw(frame: Frame) -> dict[str, Any]:
+    """Signals of one recorded frame, decoded by cantools from the DBC alone."""
+    return dict(
+        cast(dict[str, Any], dbc().decode_message(frame.can_id, frame.data, decode_choices=False))
+    )
+
+
+def of_id(
+    frames: Sequence[Frame], can_id: int, t0: float = -math.inf, t1: float = math.inf
+) -> list[Frame]:
+    return [f for f in frames if f.can_id == can_id and t0 <= f.ts <= t1]
+
+
+# --------------------------------------------------------------------------- analysis
+def periods(
+    frames: Sequence[Frame], names: Sequence[str], t0: float, t1: float
+) -> dict[str, dict[str, Any]]:
+    """Per message: gaps between consecutive frames in [t0, t1] against GenMsgCycleTime."""
+    codec = WheelchairCodec.from_dbc()
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        fid = codec.frame_id(name)
+        sel = of_id(frames, fid, t0, t1)
+        if name == "TrackingState":  # two pages per cycle: time the POSE page
+            sel = [f for f in sel if f.data[:1] == b"\x00"]
+        nominal = codec.cycle_time_s(name)
+        st = period_stats([f.ts for f in sel], nominal)
+        st["dbc_ms"] = nominal * 1e3
+        out[name] = st
+    return out
+
+
+def score(frames: Sequence[Frame], t0: float = -math.inf, t1: float = math.inf) -> dict[str, Any]:
+    """TruthScorer (SimTruth against ReferenceState) over a recording, in bus order."""
+    codec = WheelchairCodec.from_dbc()
+    wanted = {ID_TRUTH, ID_REF}
+    msgs = [
+        can.Message(timestamp=f.ts, arbitration_id=f.can_id, data=f.data, is_extended_id=False)
+        for f in frames
+        if f.can_id in wanted and t0 <= f.ts <= t1
+    ]
+
+    class Replay:
+        def __init__(self) -> None:
+            self._it = iter(msgs)
+
+        def recv(self, timeout: float | None = None) -> can.Message | None:
+            return next(self._it, None)
+
+    scorer = TruthScorer(cast(can.BusABC, Replay()), codec)
+    scorer.poll()
+    r: dict[str, Any] = dict(scorer.log.rmse())
+    r["samples"] = len(scorer.log.errors)
+    r["ref_time_end_s"] = scorer.log.t_s[-1] if scorer.log.t_s else None
+    if scorer.log.errors:
+        r["max_position_error_m"] = max(math.hypot(e[0], e[1]) for e in scorer.log.errors)
+        r.update(path_error(scorer.log.truth))
+    return r
+
+
+def path_error(
+    truth: Sequence[tuple[float, float, float]], name: str = "artemic"
+) -> dict[str, float]:
+    """Cross-track error: distance of each scored SimTruth pose from the circuit's path (the
+    planner's trajectory sampled every 5 ms), whatever the time. Unlike the time-synchronous
+    RMSE it does not grow when the chair runs behind the reference's clock."""
+    import numpy as np
+
+    from afc_embedded.planning import builtin
+
+    traj = builtin(name)
+    ts = np.arange(0.0, traj.duration_s, 0.005)
+    path = np.array([(p.x_m, p.y_m) for p in (traj.sample(float(t)).pose for t in ts)])
+    pts = np.array([(x, y) for x, y, _ in truth])
+    d = np.empty(len(pts))
+    for i in range(0, len(pts), 256):
+        chunk = pts[i : i + 256]
+        dist = np.hypot(path[None, :, 0] - chunk[:, None, 0], path[None, :, 1] - chunk[:, None, 1])
+        d[i : i + 256] = dist.min(axis=1)
+    end = traj.sample(traj.duration_s).pose
+    x, y, phi = truth[-1]
+    return {
+        "path_rms_m": float(np.sqrt(np.mean(d**2))),
+        "path_max_m": float(d.max()),
+        "end_position_error_m": math.hypot(x - end.x_m, y - end.y_m),
+        "end_heading_error_rad": abs(math.remainder(phi - end.phi_rad, math.tau)),
+    }
+
+
+def truth_pose(f: Frame) -> tuple[float, float, float]:
+    s = raw(f)
+    return float(s["TruthX"]), float(s["TruthY"]), float(s["TruthHeading"])
+
+
+def displacement(frames: Sequence[Frame], t0: float, t1: float) -> float:
+    """Largest distance of SimTruth in [t0, t1] from its first pose there (m)."""
+    sel = of_id(frames, ID_TRUTH, t0, t1)
+    if not sel:
+        return math.nan
+    x0, y0, _ = truth_pose(sel[0])
+    return max(math.hypot(x - x0, y - y0) for x, y, _ in map(truth_pose, sel))
+
+
+def standstill_since(
+    frames: Sequence[Frame], t0: float, t1: float, tol_m: float = 5e-4, tol_rad: float = 1e-3
+) -> float | None:
+    """The first SimTruth time in [t0, t1] from which the pose stays within tol of its value
+    at t1 (the chair stands still from then on); None if no SimTruth there."""
+    sel = of_id(frames, ID_TRUTH, t0, t1)
+    if not sel:
+        return None
+    xr, yr, pr = truth_pose(sel[-1])
+    since = sel[-1].ts
+    for f in reversed(sel):
+        x, y, p = truth_pose(f)
+        if math.hypot(x - xr, y - yr) > tol_m or abs(math.remainder(p - pr, math.tau)) > tol_rad:
+            break
+        since = f.ts
+    return since
+
+
+def speed_at(frames: Sequence[Frame], t: float, window_s: float = 0.2) -> float:
+    """Chair speed from SimTruth over the window_s before t (m/s)."""
+    sel = of_id(frames, ID_TRUTH, t - window_s, t)
+    if len(sel) < 2:
+        return math.nan
+    (x0, y0, _), (x1, y1, _) = truth_pose(sel[0]), truth_pose(sel[-1])
+    return math.hypot(x1 - x0, y1 - y0) / max(sel[-1].ts - sel[0].ts, 1e-9)
+
+
+def ctl_states(
+    frames: Sequence[Frame], t0: float = -math.inf, t1: float = math.inf
+) -> list[tuple[float, str, str]]:
+    return [
+        (f.ts, NodeState(int(s["NodeState"])).name, StopReason(int(s["StopReason"])).name)
+        for f in of_id(frames, ID_CTL_STATUS, t0, t1)
+        for s in [raw(f)]
+    ]
+
+
+def motor_modes(
+    frames: Sequence[Frame],
+    t0: float = -math.inf,
+    t1: float = math.inf,
+    exclude: frozenset[str] = frozenset(),
+) -> list[int]:
+    """Mode of every MotorCommand in [t0, t1], less the frames the TESTER forged (by their
+    ``ID#DATA``) and any of the wrong length."""
+    return [
+        int(raw(f)["Mode"])
+        for f in of_id(frames, ID_MOTOR, t0, t1)
+        if len(f.data) == 8 and f.line.split()[-1] not in exclude
+    ]
+
+
+def gap_summary(st: dict[str, Any]) -> str:
+    if "mean_ms" not in st:
+        return f"n={st.get('frames', 0)} (too few frames)"
+    return (
+        f"n={st['frames']} mean {st['mean_ms']:.2f} ms (DBC {st['dbc_ms']:.0f}) std "
+        f"{st['std_ms']:.2f} min {st['min_ms']:.2f} p99 {st['p99_ms']:.2f} worst gap "
+        f"{st['worst_gap_ms']:.1f} ms; gaps >1.5x {st['gaps_over_1_5x']}, >2x {st['gaps_over_2x']}"
+    )
+
+
+# --------------------------------------------------------------------------- processes
+@dataclass
+class Proc:
+    name: str
+    argv: list[str]
+    popen: subprocess.Popen[bytes]
+    log_path: Path
+    log_file: IO[bytes]
+    started: float  # time.time()
+    exit_code: int | None = None
+    killed: bool = False
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def signal(self, sig: signal.Signals) -> None:
+        if self.alive():
+            os.kill(self.popen.pid, sig)  # only ever our own child, by pid
+
+    def stop(self, timeout_s: float = 20.0) -> int:
+        """SIGINT (the node brakes and exits 0), SIGKILL if it does not go in time."""
+        self.signal(signal.SIGINT)
+        return self.wait(timeout_s)
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            self.exit_code = self.popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.killed = True
+            self.popen.kill()
+            self.exit_code = self.popen.wait()
+        self.log_file.close()
+        return self.exit_code
+
+    def cpu_s(self) -> float | None:
+        """User + system CPU seconds so far (None once the process is gone)."""
+        return cpu_seconds(self.popen.pid) if self.alive() else None
+
+    def text(self) -> str:
+        with contextlib.suppress(OSError):
+            return self.log_path.read_text(errors="replace")
+        return ""
+
+    def tail(self, n: int = 15) -> str:
+        return "\n".join(f"    {ln}" for ln in self.text().splitlines()[-n:])
+
+
+def spawn(name: str, argv: list[str], log_path: Path) -> Proc:
+    f = log_path.open("wb")
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("MPLBACKEND", "Agg")
+    # preexec_fn is safe: the TESTER starts no threads. A dying TESTER takes its nodes along.
+    p = subprocess.Popen(
+        argv,
+        stdin=subprocess.DEVNULL,
+        stdout=f,
+        stderr=subprocess.STDOUT,
+        env=env,
+        cwd=str(REPO),
+        preexec_fn=_die_with_parent,  # noqa: PLW1509
+    )
+    return Proc(name, argv, p, log_path, f, time.time())
+
+
+def cansend(frame: str, channel: str = CHANNEL) -> None:
+    subprocess.run(["cansend", channel, frame], check=True, timeout=60, capture_output=True)
+
+
+# --------------------------------------------------------------------------- the live view
+@dataclass
+class Status:
+    ts: float
+    state: NodeState
+    reason: StopReason
+    e2e_errors: int
+    overruns: int
+
+
+@dataclass
+class PlantView:
+    ts: float
+    driver_state: int
+    command_errors: int
+
+
+class Monitor:
+    """ControllerStatus and PlantStatus (10 Hz each), through kernel receive filters."""
+
+    def __init__(self, channel: str) -> None:
+        self.codec = WheelchairCodec.from_dbc()
+        self.bus = can.Bus(
+            interface="socketcan",
+            channel=channel,
+            can_filters=self.codec.receive_filters(["ControllerStatus", "PlantStatus"]),
+        )
+        self.ctl: list[Status] = []
+        self.plant: list[PlantView] = []
+        self.rejected = 0
+
+    def poll(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            msg = self.bus.recv(timeout=max(0.0, left))
+            if msg is None:
+                return
+            d = self.codec.decode(msg)
+            if not d.accepted:
+                self.rejected += 1
+            elif d.name == "ControllerStatus":
+                s = d.signals
+                self.ctl.append(
+                    Status(
+                        msg.timestamp,
+                        NodeState(int(s["NodeState"])),
+                        StopReason(int(s["StopReason"])),
+                        int(s["E2EErrors"]),
+                        int(s["Overruns"]),
+                    )
+                )
+            elif d.name == "PlantStatus":
+                s = d.signals
+                self.plant.append(
+                    PlantView(msg.timestamp, int(s["DriverState"]), int(s["CommandErrors"]))
+                )
+            if left <= 0:
+                return
+
+    def new_sender(self, name: str) -> None:
+        """A node was restarted: its E2E counter starts afresh."""
+        self.codec.reset_receivers([name])
+
+    def last_ctl(self, since: float = -math.inf) -> Status | None:
+        sel = [s for s in self.ctl if s.ts >= since]
+        return sel[-1] if sel else None
+
+    def last_plant(self, since: float = -math.inf) -> PlantView | None:
+        sel = [p for p in self.plant if p.ts >= since]
+        return sel[-1] if sel else None
+
+    def wait(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not pred():
+            if time.monotonic() >= deadline:
+                return False
+            self.poll(0.05)
+        return True
+
+    def settle(self, seconds: float) -> None:
+        """Keep reading for this long (status frames queue in the socket meanwhile anyway)."""
+        self.poll(seconds)
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+# --------------------------------------------------------------------------- the rig
+@dataclass
+class Rig:
+    """candump recorders, the monitor and the node processes of one scenario."""
+
+    out: Path
+    channel: str = CHANNEL
+    procs: list[Proc] = field(default_factory=list)
+    marks: dict[str, float] = field(default_factory=dict)
+    monitor: Monitor | None = None
+    _dumps: list[Proc] = field(default_factory=list)
+    _count: dict[str, int] = field(default_factory=dict)
+
+    # Both recorders write to files on the VM's own /tmp (the shared working directory is 9p:
+    # writing 600 lines/s there costs the VM much CPU time). The -L one is line-buffered
+    # (stdbuf), so the TESTER can read back what has been captured so far (a frame to replay,
+    # the last pose); the -t one is block-buffered (fewer writes) and complete at exit.
+    @property
+    def log_path(self) -> Path:
+        return self.out / "candump-L.log"
+
+    @property
+    def t_path(self) -> Path:
+        return self.out / "candump-ta.txt"
+
+    def __enter__(self) -> Rig:
+        self.out.mkdir(parents=True, exist_ok=True)
+        stdbuf = shutil.which("stdbuf")
+        pre = [stdbuf, "-oL"] if stdbuf else []
+        for path, args, buf in ((self.log_path, ["-L"], pre), (self.t_path, ["-t", "a"], [])):
+            f = path.open("wb")
+            p = subprocess.Popen(
+                [*buf, "candump", *args, self.channel],
+                stdin=subprocess.DEVNULL,
+                stdout=f,
+                stderr=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent,  # noqa: PLW1509
+            )
+            self._dumps.append(Proc(f"candump {' '.join(args)}", p.args, p, path, f, time.time()))  # type: ignore[arg-type]
+        self.monitor = Monitor(self.channel)
+        # Both recorders are bound once a probe frame (an id no node uses) shows in both.
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            cansend("7FF#00", self.channel)
+            time.sleep(0.2)
+            if "7FF#00" in self.log_path.read_text():
+                break
+        else:
+            raise RuntimeError("candump did not start recording within 60 s")
+        self.mark("recording")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop_all()
+
+    @property
+    def mon(self) -> Monitor:
+        assert self.monitor is not None
+        return self.monitor
+
+    def mark(self, name: str) -> float:
+        t = time.time()
+        self.marks[name] = t
+        return t
+
+    def _start(self, name: str, args: list[str]) -> Proc:
+        k = self._count.get(name, 0) + 1
+        self._count[name] = k
+        label = name if k == 1 else f"{name}#{k}"
+        p = spawn(label, [*script_argv(name), *args], self.out / f"{label}.log")
+        self.procs.append(p)
+        self.mark(f"start {label}")
+        return p
+
+    def start_plant(self, start: tuple[float, float, float] | None = None) -> Proc:
+        args = ["--bus", self.channel, "--command-timeout", str(PLANT_COMMAND_TIMEOUT_S)]
+        if start is not None:
+            args += ["--start", ",".join(f"{v:.5f}" for v in start)]
+        return self._start("afc-sim-plant", args)
+
+    def start_controller(self) -> Proc:
+        return self._start("afc-controller", ["--bus", self.channel, "--config", str(VM_CONFIG)])
+
+    def start_supervisor(self) -> Proc:
+        args = ["--bus", self.channel, "--periodic", "kernel"]
+        args += ["--arm-after", str(SUPERVISOR_ARM_AFTER_S)]
+        return self._start("afc-supervisor", args)
+
+    def kill9(self, p: Proc) -> float:
+        t = self.mark(f"kill -9 {p.name}")
+        p.signal(signal.SIGKILL)
+        p.wait(10.0)
+        return t
+
+    def live(self, name: str) -> list[Proc]:
+        return [p for p in self.procs if p.name.split("#")[0] == name and p.alive()]
+
+    def wait_ctl(
+        self,
+        state: NodeState,
+        timeout_s: float,
+        since: float = -math.inf,
+        reason: StopReason | None = None,
+    ) -> Status:
+        def hit() -> bool:
+            s = self.mon.last_ctl(since)
+            return s is not None and s.state is state and (reason is None or s.reason is reason)
+
+        if not self.mon.wait(hit, timeout_s):
+            raise AssertionError(
+                f"controller not {state.name}{'/' + reason.name if reason else ''} within "
+                f"{timeout_s} s (last: {self.mon.last_ctl()})\n{self.tails()}"
+            )
+        s = self.mon.last_ctl(since)
+        assert s is not None
+        return s
+
+    def wait_plant(
+        self, pred: Callable[[PlantView], bool], timeout_s: float, since: float, what: str
+    ) -> PlantView:
+        def hit() -> bool:
+            p = self.mon.last_plant(since)
+            return p is not None and pred(p)
+
+        if not self.mon.wait(hit, timeout_s):
+            raise AssertionError(
+                f"plant: {what} not seen within {timeout_s} s (last: {self.mon.last_plant()})"
+                f"\n{self.tails()}"
+            )
+        p = self.mon.last_plant(since)
+        assert p is not None
+        return p
+
+    def recorded(self) -> list[Frame]:
+        """What candump -L has written so far (line-buffered: complete up to now)."""
+        return parse_candump_log(self.log_path)
+
+    def tails(self) -> str:
+        return "\n".join(f"  {p.name} (pid {p.pid}):\n{p.tail()}" for p in self.procs)
+
+    def stop_all(self) -> None:
+        """The controller first (it brakes while the plant still listens), then the rest."""
+        order = sorted(self.procs, key=lambda p: not p.name.startswith("afc-controller"))
+        for p in order:
+            if p.exit_code is None:
+                p.stop(20.0)
+        time.sleep(0.3)  # the last frames reach the recorders
+        for d in self._dumps:
+            if d.exit_code is None:
+                d.stop(10.0)
+        if self.monitor is not None:
+            self.monitor.close()
+            self.monitor = None
+
+    def summaries(self) -> dict[str, str]:
+        out = {}
+        for p in self.procs:
+            lines = [
+                ln for ln in p.text().splitlines() if ln.startswith(p.name.split("#")[0] + ":")
+            ]
+            out[p.name] = lines[-1] if lines else ""
+        return out
+
+    def cpu(self) -> dict[str, float | None]:
+        return {p.name: p.cpu_s() for p in [*self.procs, *self._dumps]}
+
+    def node_report(self) -> dict[str, Any]:
+        return {
+            p.name: {"pid": p.pid, "exit_code": p.exit_code, "killed_by_runner": p.killed}
+            for p in self.procs
+        }
+
+
+def proc_net_can(name: str) -> str:
+    with contextlib.suppress(OSError):
+        return Path("/proc/net/can", name).read_text()
+    return ""
+
+
+def bcm_ops() -> dict[str, str]:
+    d = Path("/proc/net/can-bcm")
+    if not d.is_dir():
+        return {}
+    return {p.name: p.read_text() for p in d.iterdir()}
+
+
+def fmt(x: float | None, unit: str = "s", digits: int = 3) -> str:
+    return (
+        "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f} {unit}"
+    )
+
+
+def pairwise_gaps(ts: Sequence[float]) -> list[float]:
+    return [b - a for a, b in itertools.pairwise(ts)]
+
+
+def mean_or_nan(xs: Sequence[float]) -> float:
+    return statistics.fmean(xs) if xs else math.nan
+
+
+def chunks(xs: Sequence[Frame], n: int) -> Iterator[Sequence[Frame]]:
+    for i in range(0, len(xs), n):
+        yield xs[i : i + n]
