@@ -49,6 +49,9 @@ class SafetyConfig:
     overrun_budget: int = 3
     # Seconds to hold the end pose after the trajectory ends before disarming.
     end_hold_s: float = 2.0
+    # E2E Profile 2 MaxDeltaCounter: a counter jump up to this many is OK-SOME-LOST (the
+    # frames between were lost), a larger one is WRONG-SEQUENCE (rejected, counted).
+    e2e_max_delta_counter: int = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +97,11 @@ class ControllerConfig:
         _positive(where, "safety.max_wheel_speed_radps", s.max_wheel_speed_radps, hi=100.0)
         _positive(where, "safety.safe_stop_decel_mps2", s.safe_stop_decel_mps2, hi=10.0)
         _positive(where, "safety.end_hold_s", s.end_hold_s, lo=0.0, hi=60.0)
+        if not isinstance(s.e2e_max_delta_counter, int) or not 1 <= s.e2e_max_delta_counter <= 14:
+            raise ConfigError(
+                f"{where}: safety.e2e_max_delta_counter: expected an integer in 1..14, "
+                f"got {s.e2e_max_delta_counter!r}"
+            )
         if not isinstance(s.overrun_budget, int) or not 1 <= s.overrun_budget <= 100:
             raise ConfigError(
                 f"{where}: safety.overrun_budget: expected an integer in 1..100, "

@@ -56,6 +56,9 @@ class ClosedLoop:
         self.opts = opts
         # Everything that can be wrong with the input fails here, before any bus exists.
         codecs = [WheelchairCodec.from_dbc(opts.dbc) for _ in range(4)]
+        codecs[2] = WheelchairCodec.from_dbc(
+            opts.dbc, max_delta_counter=opts.controller.safety.e2e_max_delta_counter
+        )
         provider = TrajectoryProvider(opts.controller)
         self.trajectory = provider.default
         scenario = load_scenario(opts.scenario)

@@ -45,6 +45,7 @@ class PlantCounters:
     frames_delayed: int = 0
     frames_corrupted: int = 0
     command_timeouts: int = 0
+    missed_activations: int = 0
     send_errors: int = 0
     faults_injected: int = 0
 
@@ -85,6 +86,9 @@ class PlantNode:
         self._pending: list[tuple[int, can.Message]] = []
         self.frame_tap: Callable[[can.Message], None] | None = None
         period_ns = round(self._dt_s * 1e9)
+        self._period_ns = period_ns
+        self._k: int | None = None
+        self._volts: tuple[float, float] = (0.0, 0.0)
         self.scheduler = FixedRateScheduler(
             "plant",
             [
@@ -106,11 +110,24 @@ class PlantNode:
     def _tick(self, now_ns: int) -> None:
         if self._t0_ns is None:
             self._t0_ns = now_ns
+        # The activation's place on the absolute 10 ms grid. The physics catch up with the
+        # clock over every period since the last activation (a real chair does not pause
+        # while a CPU is busy), and the sensor frames' E2E counters follow the grid, so a
+        # missed activation looks to the receiver exactly like a lost frame.
+        k = round((now_ns - self._t0_ns) / self._period_ns)
+        if self._k is not None:
+            steps = k - self._k
+            if steps <= 0:
+                return
+            self.counters.missed_activations += steps - 1
+            self.state = model.step(
+                self.params, self.state, self._volts, self.faults.effects, steps * self._dt_s
+            )
+        self._k = k
         self.counters.ticks += 1
         self._drain(now_ns)
-        volts = self._driver(now_ns)
+        self._volts = self._driver(now_ns)
         self._publish(now_ns)
-        self.state = model.step(self.params, self.state, volts, self.faults.effects, self._dt_s)
 
     def _drain(self, now_ns: int) -> None:
         got_command = False
@@ -209,16 +226,18 @@ class PlantNode:
         self._flush_pending(now_ns)
         st = self.state
         counts, self.sensor = self.faults.read_encoders(st, self.sensor, self.rng)
+        grid_counter = (self._k or 0) % 16
         if counts is not None:
             self._emit(
                 now_ns,
                 "WheelEncoders",
                 {"LeftCount": counts[0] % COUNT_MODULUS, "RightCount": counts[1] % COUNT_MODULUS},
+                counter=grid_counter,
             )
         effects = self.faults.effects(st.t_s, st)
         rate, self.sensor = self.faults.read_gyro(st, effects, self.sensor, self.rng)
         rate = max(-YAW_RATE_LIMIT, min(YAW_RATE_LIMIT, rate))
-        self._emit(now_ns, "ImuYawRate", {"YawRate": rate})
+        self._emit(now_ns, "ImuYawRate", {"YawRate": rate}, counter=grid_counter)
         self._emit(
             now_ns,
             "SimTruth",
@@ -240,9 +259,11 @@ class PlantNode:
             },
         )
 
-    def _emit(self, now_ns: int, name: str, values: dict[str, float | int]) -> None:
+    def _emit(
+        self, now_ns: int, name: str, values: dict[str, float | int], counter: int | None = None
+    ) -> None:
         try:
-            msg = self.codec.encode(name, values)
+            msg = self.codec.encode(name, values, counter=counter)
         except ValueError as e:
             log.error("plant: not sending %s: %s", name, e)
             return

@@ -140,7 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     # Everything that can be wrong with the input is checked before the bus is opened.
     try:
         cfg = config_from_args(args)
-        codec = WheelchairCodec.from_dbc(args.dbc)
+        codec = WheelchairCodec.from_dbc(
+            args.dbc, max_delta_counter=cfg.safety.e2e_max_delta_counter
+        )
         provider = TrajectoryProvider(cfg)
         kw = bus_kwargs(args)
         frame_log = FrameLog(args.log) if args.log else None

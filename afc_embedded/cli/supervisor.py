@@ -113,7 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         node.shutdown()
         bus.shutdown()
-    print(f"{PROG}: sent {node.frames_sent} DriveCommand frames", file=sys.stderr)
+    if kernel:
+        print(f"{PROG}: DriveCommand was timed by the kernel (broadcast manager)", file=sys.stderr)
+    else:
+        print(f"{PROG}: sent {node.frames_sent} DriveCommand frames", file=sys.stderr)
     return 0
 
 

@@ -408,22 +408,19 @@ def test_circuit_runs_in_real_time_and_tracks(circuit: dict[str, Any]) -> None:
     assert sc["path_rms_m"] <= 0.10, sc
     assert sc["end_position_error_m"] <= 0.10, sc
     assert sc["end_heading_error_rad"] <= 0.15, sc
-    # The time-synchronous RMSE (SimTruth against the ReferenceState of the same instant) is
-    # judged with the host's bound (tests/integration/test_two_process.py) only when the plant
-    # held its period: the sim plant integrates 10 ms per activation it runs, so when it loses
-    # activations its physics run slower than the wall clock that the controller's reference
-    # follows, and the chair falls behind the reference in time (not off the path).
+    # The time-synchronous RMSE (SimTruth against the ReferenceState of the same instant),
+    # with the host's bounds (tests/integration/test_two_process.py). The plant's physics
+    # follow the wall clock even when the VM makes it miss activations (sim_plant.node
+    # integrates every period since its last activation), so the chair cannot fall behind
+    # the reference in time merely because the simulator was slow.
     enc = circuit["periods"]["WheelEncoders"]["mean_ms"]
-    physics_rate = 10.0 / enc
-    FIGURES["plant_physics_rate_vs_wall"] = round(physics_rate, 3)
+    FIGURES["wheel_encoders_mean_period_ms"] = round(enc, 3)
     say(
-        f"\nplant physics ran at {physics_rate:.2f} x wall time (WheelEncoders every {enc:.2f} ms"
-        f" on average); time-synchronous RMSE {sc['rmse_position_m']:.4f} m / "
-        f"{sc['rmse_heading_rad']:.4f} rad"
+        f"\nWheelEncoders every {enc:.2f} ms on average (DBC: 10 ms); time-synchronous RMSE "
+        f"{sc['rmse_position_m']:.4f} m / {sc['rmse_heading_rad']:.4f} rad"
     )
-    if physics_rate >= 0.9:
-        assert sc["rmse_position_m"] <= 0.05, sc
-        assert sc["rmse_heading_rad"] <= 0.10, sc
+    assert sc["rmse_position_m"] <= 0.05, sc
+    assert sc["rmse_heading_rad"] <= 0.10, sc
 
 
 def test_frame_periods_vs_dbc(circuit: dict[str, Any]) -> None:

@@ -41,6 +41,7 @@ def test_a_good_file_overrides_fields(tmp_path: Path) -> None:
         ("[inner_pid]\nk1 = -1.0\n", "k1"),
         ("[rates]\nouter_period_s = 0.033\n", "whole multiple"),
         ("[geometry]\nwheel_radius_m = -0.3\n", "geometry.wheel_radius_m"),
+        ("[safety]\ne2e_max_delta_counter = 15\n", "safety.e2e_max_delta_counter"),
         ("this is not toml", "not valid TOML"),
         ("wheel = 1\n", "unknown key 'wheel'"),
     ],
