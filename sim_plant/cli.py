@@ -64,6 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="brake when no valid MotorCommand for S seconds (default 0.05)",
     )
     p.add_argument(
+        "--substep",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="RK4 integration sub-step in seconds (default 0.001; at most L/(2R) = 0.002 s, "
+        "so the motors' electrical time constant stays resolved)",
+    )
+    p.add_argument(
         "--start",
         default="artemic",
         metavar="X,Y,PHI|NAME",
@@ -104,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         codec = WheelchairCodec.from_dbc(args.dbc)
         scenario = load_scenario(args.scenario)
-        params = model.ChairParams()
+        params = model.ChairParams(substep_s=args.substep) if args.substep else model.ChairParams()
         faults = scenario.fault_set(params)
         start = parse_start(args.start)
         kw = bus_kwargs(args)

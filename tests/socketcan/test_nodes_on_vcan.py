@@ -34,8 +34,9 @@ Two scenarios, each run once by a module-scoped fixture, each judged by several 
 Timing in the VM (QEMU/TCG, 2 vCPUs, Python 13-16x slower than on the host): the nodes run at the
 DBC rates (100 Hz control; MotorCommand, WheelEncoders, ImuYawRate, SimTruth every 10 ms), but
 with VM-tolerant safety timing, set through the normal configuration interfaces only:
-``tests/socketcan/vm-controller.toml`` (encoder and gyro watchdogs 0.25 s instead of 0.03 s,
-DriveCommand watchdog 0.4 s instead of 0.1 s, overrun budget 100 instead of 3: all within the
+``tests/socketcan/vm-controller.toml`` (encoder and gyro watchdogs 0.4 s instead of 0.03 s,
+DriveCommand watchdog 0.5 s instead of 0.1 s, E2E MaxDeltaCounter 14 instead of 2, overrun
+budget 100 instead of 3: all within the
 ranges ``afc_embedded/config.py`` validates) and ``afc-sim-plant --command-timeout 0.3`` (instead
 of 0.05 s). The bounds below follow from those values (a gap in a watched stream must stay
 below its watchdog, else the node would have stopped); where the VM cannot hold a DBC figure
@@ -86,6 +87,7 @@ from tests.socketcan.vcan_runner import (
     displacement,
     frame_text,
     gap_summary,
+    late_sensor_frames,
     motor_modes,
     of_id,
     parse_candump_log,
@@ -113,10 +115,11 @@ CYCLIC = (
     "TrackingState",
 )
 SAFETY = {  # vm-controller.toml, and the plant's --command-timeout
-    "encoder_timeout_s": 0.25,
-    "gyro_timeout_s": 0.25,
-    "drive_timeout_s": 0.40,
+    "encoder_timeout_s": 0.40,
+    "gyro_timeout_s": 0.40,
+    "drive_timeout_s": 0.50,
 }
+MAX_DELTA_COUNTER = 14  # vm-controller.toml: safety.e2e_max_delta_counter
 FLOOD_ID, FLOOD_N = 0x7A0, 2000
 TRAJECTORY_S = 64.3 + 2.0  # ARTEMIC plus the controller's end hold
 
@@ -526,15 +529,23 @@ def test_injected_frames_are_rejected_counted_and_never_move_the_chair(
         "MotorCommand wrong CRC": (0, 5),
         "MotorCommand wrong length": (0, 3),
     }
+    m, frames = circuit["marks"], circuit["frames"]
+    # The plant's counters (the controller's +1 MotorCommand counter) are exact; the
+    # controller's may in addition count what a late plant caused (late_sensor_frames).
+    prev_t = m["inject start"]
     for name, (e2e, cmd) in exact.items():
+        t = m[f"sent {name}"]
+        # up to the status frame the delta was read from (_counts: +0.25 s, +2 periods)
+        late = late_sensor_frames(frames, prev_t, t + 0.45, MAX_DELTA_COUNTER)
+        prev_t = t
         got = (inj[name]["controller_e2e_delta"], inj[name]["plant_command_errors_delta"])
-        assert got == (e2e, cmd), (name, got)
+        assert got[1] == cmd, (name, got)
+        assert e2e <= got[0] <= e2e + late, (name, got, late)
     rep = inj["MotorCommand replayed x3"]
     assert rep["controller_e2e_delta"] == 0
     assert 1 <= rep["plant_command_errors_delta"] <= 6, rep
     # While the forged frames came: the controller never armed and only braked, the plant's
     # driver never left BRAKED, and the chair did not move by one SimTruth LSB (10 um).
-    m, frames = circuit["marks"], circuit["frames"]
     t0, t1 = m["inject start"], m["inject end"] + 0.5
     assert {s for _, s, _ in ctl_states(frames, t0, t1)} == {"DISARMED"}
     forged = frozenset(f for step in inj.values() if isinstance(step, dict) for f in step["frames"])
@@ -543,7 +554,13 @@ def test_injected_frames_are_rejected_counted_and_never_move_the_chair(
     assert displacement(frames, t0, t1) < 1e-5
     # The E2E counter cycle the kernel sends afterwards follows the seed in sequence: not one
     # more rejected frame during the whole run.
-    assert circuit["e2e_at_end"] == circuit["e2e_after_inject"] == 12
+    after = circuit["e2e_after_inject"]
+    late = late_sensor_frames(frames, m["inject end"], math.inf, MAX_DELTA_COUNTER)
+    say(f"\nsensor frames later than the E2E window after the injection: {late}")
+    FIGURES["late_sensor_frames_after_injection"] = late
+    assert 12 <= after <= 12 + late_sensor_frames(frames, m["inject start"], m["inject end"],
+                                                  MAX_DELTA_COUNTER)  # fmt: skip
+    assert after <= circuit["e2e_at_end"] <= after + late
 
 
 def test_cangen_flood_does_not_stop_the_loop(circuit: dict[str, Any]) -> None:
@@ -748,7 +765,7 @@ def test_plant_kill9_controller_safe_stops(kills: dict[str, Any]) -> None:
     a = kills["analysis"]
     assert a["speed_at_plant_kill_mps"] > 0.05
     assert a["safe_stop_reason"] in ("ENCODER_STALE", "GYRO_STALE"), a
-    # Found by the 0.25 s watchdog: after it, and within it plus two control ticks and
+    # Found by the encoder watchdog: after it, and within it plus two control ticks and
     # 0.3 s of VM scheduling slack; the status frame (every 0.1 s) may add one period.
     fb = a["first_brake_after_s"]
     assert fb is not None

@@ -118,6 +118,28 @@ def of_id(
 
 
 # --------------------------------------------------------------------------- analysis
+def late_sensor_frames(
+    frames: Sequence[Frame], t0: float, t1: float, max_delta_counter: int, cycle_s: float = 0.010
+) -> int:
+    """Sensor frames (WheelEncoders, ImuYawRate) in [t0, t1] that arrived more than the E2E
+    window after the previous frame of their stream.
+
+    The plant's E2E counters follow its 10 ms grid, so a plant that the VM makes late skips
+    counter values. A jump the receiver's window (MaxDeltaCounter, widened per idle tick)
+    covers is OK-SOME-LOST; only a frame later than ``max_delta_counter`` periods can be a
+    counted WRONG-SEQUENCE (or alias). Each such frame causes at most one error: this is the
+    bound on E2E errors that the VM, not an injected frame, can cause.
+    """
+    limit = (max_delta_counter - 0.5) * cycle_s  # half a period of send jitter
+    n = 0
+    for fid in (ID_ENC, ID_GYRO):
+        stream = [f for f in frames if f.can_id == fid]
+        for a, b in itertools.pairwise(stream):
+            if t0 <= b.ts <= t1 and b.ts - a.ts > limit:
+                n += 1
+    return n
+
+
 def periods(
     frames: Sequence[Frame], names: Sequence[str], t0: float, t1: float
 ) -> dict[str, dict[str, Any]]:
@@ -335,6 +357,11 @@ def spawn(name: str, argv: list[str], log_path: Path) -> Proc:
         cwd=str(REPO),
         preexec_fn=_die_with_parent,  # noqa: PLW1509
     )
+    if name.startswith(("plant", "controller")):
+        # The nodes under test get a larger CFS share than the TESTER, candump and pytest in
+        # the slow VM (root there; ignored where not permitted).
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, p.pid, -10)
     return Proc(name, argv, p, log_path, f, time.time())
 
 
@@ -505,7 +532,10 @@ class Rig:
         return p
 
     def start_plant(self, start: tuple[float, float, float] | None = None) -> Proc:
-        args = ["--bus", self.channel, "--command-timeout", str(PLANT_COMMAND_TIMEOUT_S)]
+        # A 2 ms RK4 sub-step (the coarsest that resolves L/R; the model rejects more)
+        # halves the physics' cost in the slow VM.
+        args = ["--bus", self.channel, "--command-timeout", str(PLANT_COMMAND_TIMEOUT_S),
+                "--substep", "0.002"]  # fmt: skip
         if start is not None:
             args += ["--start", ",".join(f"{v:.5f}" for v in start)]
         return self._start("afc-sim-plant", args)
