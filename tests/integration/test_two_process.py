@@ -8,9 +8,12 @@ ARTEMIC circuit takes about 64 s plus arming and shutdown: about 70-80 s of wall
     .venv/bin/pytest -m netns tests/integration/test_two_process.py -s
 
 Needs ``unshare --net`` (root, or unprivileged user namespaces) and iproute2 ``ip``. As root
-the nodes are moved to SCHED_FIFO once they are up (AFC_NETNS_RT_PRIORITY=0: not): with
-ordinary scheduling on a busy 2-core host a node can be descheduled for longer than the
-controller's 30 ms encoder timeout, and the controller then stops safely (correctly) mid-run.
+the nodes are moved to SCHED_FIFO once they are up (AFC_NETNS_RT_PRIORITY=0: not). Even so
+this shared 2-core host stalls processes for 18-37 ms now and then, longer than the default
+3-period (30 ms) watchdogs and overrun budget, which then stop the chair (correctly). The
+controller therefore runs with ``netns-controller.toml`` (100 ms sensor watchdogs, overrun
+budget 10) and the plant with ``--command-timeout 0.15``; the default 3T behaviour is
+verified exactly, in simulated time, by test_safety.py.
 
 Findings on udp_multicast (python-can 4.x, Linux): a bus receives its OWN frames back
 (IP_MULTICAST_LOOP is on; ``receive_own_messages=True`` raises NotImplementedError, the

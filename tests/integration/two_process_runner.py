@@ -48,6 +48,7 @@ from tests.cli_helpers import script_argv
 
 DEFAULT_GROUP = "239.74.163.2"  # python-can's UdpMulticastBus.DEFAULT_GROUP_IPv4
 PR_SET_PDEATHSIG = 1
+NETNS_CONFIG = Path(__file__).with_name("netns-controller.toml")
 PROBE_ID = 0x7FE  # not in the DBC; only sent before any node is started
 
 
@@ -382,9 +383,12 @@ def main(argv: list[str] | None = None) -> int:
         rt = args.rt_priority
         rt_plant, rt_sup = (rt + 10, max(1, rt - 10)) if rt > 0 else (0, 0)
         nodes["afc-sim-plant"] = start(
-            "afc-sim-plant", [*node_bus, "--scenario", "fault-free"], "WheelEncoders", rt_plant
+            "afc-sim-plant",
+            [*node_bus, "--scenario", "fault-free", "--command-timeout", "0.15"],
+            "WheelEncoders",
+            rt_plant,
         )
-        ctl_args = [*node_bus, "--trajectory", "artemic"]
+        ctl_args = [*node_bus, "--trajectory", "artemic", "--config", str(NETNS_CONFIG)]
         if args.controller:
             ctl_args += ["--controller", args.controller]
         nodes["afc-controller"] = start("afc-controller", ctl_args, "ControllerStatus", rt)
