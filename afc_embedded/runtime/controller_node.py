@@ -135,6 +135,8 @@ class ControllerNode:
                 ),
             ],
         )
+        # Looked up once: the control tick reads its own stats every period.
+        self._control_task = self.scheduler.task("control")
 
     # ----------------------------------------------------------------- the control tick
     def _control_tick(self, now_ns: int) -> None:
@@ -229,7 +231,7 @@ class ControllerNode:
         # Activations lost since the last tick, as the scheduler counted them on the node's
         # clock (an over-long tick in real time, a stall in lock-step). CPU time measured by
         # perf_counter is not used: in lock-step it is not the chair's time.
-        st = self.scheduler.task("control").stats
+        st = self._control_task.stats
         missed = st.overruns - self._seen_overruns
         self._seen_overruns = st.overruns
         if missed > 0:
@@ -427,7 +429,7 @@ class ControllerNode:
 
     # ----------------------------------------------------------------- status frames
     def _send_status(self, now_ns: int) -> None:
-        st = self.scheduler.task("control").stats
+        st = self._control_task.stats
         self._send(
             "ControllerStatus",
             {

@@ -87,15 +87,15 @@ class FixedRateScheduler:
 
     def run_due(self, clock: Clock) -> int:
         """Run every task whose deadline has come, in deadline order. Returns how many ran."""
-        ran = 0
         now = clock.now_ns()
-        for task in sorted(self.tasks, key=lambda t: t.next_deadline_ns):
-            if task.next_deadline_ns > now:
-                continue
+        # Decide what is due first (usually one task), sort only that: no per-call sort of
+        # every task on the hot path.
+        due = [t for t in self.tasks if t.next_deadline_ns <= now]
+        if len(due) > 1:
+            due.sort(key=lambda t: t.next_deadline_ns)
+        for task in due:
             self._run(task, clock)
-            ran += 1
-            now = clock.now_ns()
-        return ran
+        return len(due)
 
     @staticmethod
     def _run(task: PeriodicTask, clock: Clock) -> None:
