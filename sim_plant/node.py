@@ -41,6 +41,7 @@ class PlantCounters:
     ticks: int = 0
     frames_sent: int = 0
     frames_received: int = 0
+    frames_foreign: int = 0  # other nodes' messages, skipped before decode
     frames_dropped: int = 0
     frames_delayed: int = 0
     frames_corrupted: int = 0
@@ -66,6 +67,7 @@ class PlantNode:
             raise ValueError(f"command_timeout_s: expected 0 < t <= 1 s, got {command_timeout_s}")
         self.bus = bus
         self.codec = codec
+        self._foreign = codec.foreign_ids(CONSUMED)
         self.params = params
         self.faults = faults
         self._scenario_faults = faults.faults
@@ -152,6 +154,9 @@ class PlantNode:
             self.counters.frames_received += 1
             if self.frame_tap is not None:
                 self.frame_tap(msg)
+            if msg.arbitration_id in self._foreign and not msg.is_error_frame:
+                self.counters.frames_foreign += 1
+                continue
             d = self.codec.decode(msg)
             if not d.accepted:
                 continue

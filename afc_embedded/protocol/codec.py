@@ -432,6 +432,16 @@ class WheelchairCodec:
     def frame_id(self, name: str) -> int:
         return self._message(name).frame_id
 
+    def foreign_ids(self, consumed: Iterable[str]) -> frozenset[int]:
+        """The ids of the DBC's messages that a node consuming ``consumed`` must not decode.
+
+        A node skips these before decode, so another node's protected frames (or its own,
+        which udp_multicast echoes back) never touch its E2E receiver state or counts.
+        Unknown ids are not in the set: they are still classified and counted.
+        """
+        mine = {self._message(n).frame_id for n in consumed}
+        return frozenset(i for i in self._by_id if i not in mine)
+
     def is_protected(self, name: str) -> bool:
         return self._message(name).protected
 

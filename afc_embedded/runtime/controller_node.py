@@ -56,6 +56,7 @@ SENSOR_STREAMS = ("WheelEncoders", "ImuYawRate")
 class ControllerCounters:
     ticks: int = 0
     frames_received: int = 0
+    frames_foreign: int = 0  # other nodes' messages, skipped before decode
     frames_sent: int = 0
     send_errors: int = 0
     not_finite: int = 0
@@ -78,6 +79,7 @@ class ControllerNode:
     ) -> None:
         self.bus = bus
         self.codec = codec
+        self._foreign = codec.foreign_ids(CONSUMED)
         self.cfg = config
         self.clock = clock
         self._trajectory_for = trajectory_for
@@ -177,6 +179,11 @@ class ControllerNode:
             self.counters.frames_received += 1
             if self.frame_tap is not None:
                 self.frame_tap(msg)
+            # Frames of other nodes' messages (and our own, echoed by udp_multicast) are not
+            # decoded: their counters are not ours to check.
+            if msg.arbitration_id in self._foreign and not msg.is_error_frame:
+                self.counters.frames_foreign += 1
+                continue
             d = self.codec.decode(msg)
             if not d.accepted or d.name is None:
                 continue

@@ -337,7 +337,11 @@ def test_random_frames_on_protected_ids_no_exception_and_counted(rig_factory: Ri
         for (_, cls), n in rig.controller.codec.counters.items()
         if cls is not FrameClass.NO_NEW_DATA
     )
-    assert total == rig.controller.counters.frames_received
+    c = rig.controller.counters
+    # The random MotorCommand/ControllerStatus/... ids are other nodes' messages: skipped
+    # before decode, and counted as such; every other frame is classified.
+    assert c.frames_foreign > 0
+    assert total + c.frames_foreign == c.frames_received
 
 
 # ------------------------------------------------------------------ 9. jumping encoders

@@ -91,6 +91,10 @@ def _figures(title: str, r: dict[str, Any]) -> str:
                     f">20 ms: {p['gaps_over_2x']})"
                 )
     out.append(f"ControllerStatus: {r['controller_status']}")
+    out.append(
+        f"TESTER E2E errors {r['scorer_e2e_errors']}, frames after a counter gap "
+        f"{r['scorer_frames_after_a_gap']}"
+    )
     out.append(f"exit codes {r['exit_codes']}, killed {r['killed']}; SIGINT {r['sigint']}")
     out.append(f"gaps > 20 ms [s after RUNNING, ms]: {r['big_gaps']}")
     out.append(

@@ -39,7 +39,8 @@ from typing import IO, Any, cast
 
 import can
 
-from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.protocol.codec import FrameClass, WheelchairCodec
+from afc_embedded.protocol.e2e import MAX_DELTA_LIMIT
 from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from afc_embedded.runtime.scheduler import Executor
@@ -340,7 +341,11 @@ def main(argv: list[str] | None = None) -> int:
     node_bus = ["-i", "udp_multicast", "-c", args.channel]
     probe = probe_own_frames(bus_kw)
 
-    codec = WheelchairCodec.from_dbc()
+    # The plant's sensor counters follow its 10 ms grid, so a plant stalled for 30 ms skips
+    # counter values exactly like lost frames. The TESTER tolerates the widest window Profile
+    # 2 allows, so those count as OK_SOME_LOST (reported below) and only corrupt, repeated
+    # or reordered frames are errors.
+    codec = WheelchairCodec.from_dbc(max_delta_counter=MAX_DELTA_LIMIT)
     names = ("WheelEncoders", "MotorCommand", "ControllerStatus", "DriveCommand")
     capture = Capture({codec.frame_id(n): n for n in names})
     raw_bus = can.Bus(**bus_kw)  # opened before any node: the scorer misses nothing
@@ -458,6 +463,11 @@ def main(argv: list[str] | None = None) -> int:
             "samples_scored": len(scorer.log.errors),
             "scorer_frames_received": scorer.frames_received,
             "scorer_e2e_errors": codec.e2e_error_count(),
+            "scorer_frames_after_a_gap": {
+                name: n
+                for (name, cls), n in codec.counters.items()
+                if cls is FrameClass.OK_SOME_LOST
+            },
             "scorer_overruns": scorer.scheduler.overruns(),
             "armed": seen(NodeState.RUNNING),
             "trajectory_done": seen(NodeState.DISARMED, StopReason.TRAJECTORY_DONE),

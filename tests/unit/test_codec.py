@@ -650,3 +650,13 @@ def test_dbc_errors_name_the_file_and_problem(tmp_path: Path) -> None:
     assert "E2E_Counter must be unsigned Intel 8|4" in _broken(tmp_path, moved_crc)
     extended = DBC_TEXT.replace("BO_ 1792 SimTruth", "BO_ 2147485440 SimTruth")
     assert "11-bit" in _broken(tmp_path, extended)
+
+
+def test_foreign_ids_are_the_other_messages() -> None:
+    codec = WheelchairCodec.from_dbc()
+    consumed = ("WheelEncoders", "ImuYawRate", "DriveCommand", "PlantStatus")
+    foreign = codec.foreign_ids(consumed)
+    assert {codec.frame_id(n) for n in consumed}.isdisjoint(foreign)
+    assert foreign | {codec.frame_id(n) for n in consumed} == {
+        codec.frame_id(n) for n in codec.message_names()
+    }

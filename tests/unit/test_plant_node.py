@@ -50,3 +50,31 @@ def test_missed_activations_are_integrated_and_show_as_lost_frames() -> None:
     finally:
         plant_bus.shutdown()
         peer.shutdown()
+
+
+def test_echoed_own_frames_are_not_checked() -> None:
+    # udp_multicast delivers a node's own frames back to it. A plant that decoded its own
+    # WheelEncoders counted the counter jump after its own stall as an E2E error (CI, stop 4).
+    ch = "plant-echo"
+    plant_bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    peer = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    try:
+        p = ChairParams()
+        codec = WheelchairCodec.from_dbc()
+        node = PlantNode(plant_bus, codec, p, load_scenario("fault-free").fault_set(p))
+        echo = WheelchairCodec.from_dbc()
+        for counter in (0, 1, 5, 9, 13):  # a stalled sender's grid counters: jumps of 4
+            peer.send(echo.encode("WheelEncoders", {"LeftCount": 0, "RightCount": 0},
+                                  counter=counter))  # fmt: skip
+            peer.send(echo.encode("ImuYawRate", {"YawRate": 0.0}, counter=counter))
+        peer.send(can.Message(arbitration_id=0x7F3, data=bytes(8), is_extended_id=False))
+        node._tick(0)
+        assert node.counters.frames_received == 11
+        assert node.counters.frames_foreign == 10
+        assert codec.e2e_error_count() == 0
+        # An id that is in no message of the DBC is still classified and counted.
+        assert sum(n for (_, c), n in codec.counters.items() if c is FrameClass.UNKNOWN_ID) == 1
+        assert not [k for k in codec.counters if k[0] in ("WheelEncoders", "ImuYawRate")]
+    finally:
+        plant_bus.shutdown()
+        peer.shutdown()
