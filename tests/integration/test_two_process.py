@@ -9,16 +9,18 @@ ARTEMIC circuit takes about 64 s plus arming and shutdown: about 70-80 s of wall
 
 Needs ``unshare --net`` (root, or unprivileged user namespaces) and iproute2 ``ip``. As root
 the nodes are moved to SCHED_FIFO once they are up (AFC_NETNS_RT_PRIORITY=0: not). Even so
-this shared 2-core host stalls processes for 18-37 ms now and then, longer than the default
-3-period (30 ms) watchdogs and overrun budget, which then stop the chair (correctly). The
-controller therefore runs with ``netns-controller.toml`` (100 ms sensor watchdogs, overrun
-budget 10) and the plant with ``--command-timeout 0.15``; the default 3T behaviour is
-verified exactly, in simulated time, by test_safety.py.
+this shared 2-core host stalls processes for 20-37 ms often and up to 160 ms rarely, longer
+than the default 3-period (30 ms) watchdogs and overrun budget, which then stop the chair
+(correctly). The controller therefore runs with ``netns-controller.toml`` (400 ms sensor
+watchdogs, overrun budget 40, MaxDeltaCounter 14; measured figures there) and the plant with
+``--command-timeout 0.3``; the default 3T behaviour is verified exactly, in simulated time,
+by test_safety.py.
 
 Findings on udp_multicast (python-can 4.x, Linux): a bus receives its OWN frames back
 (IP_MULTICAST_LOOP is on; ``receive_own_messages=True`` raises NotImplementedError, the
 looped-back frames arrive anyway, marked is_rx), every other bus in the group gets them too,
-and there is no kernel filtering: each node decodes all traffic, its own included.
+and there is no kernel filtering: each node receives all traffic, its own included, and
+skips other nodes' messages (``codec.foreign_ids``) before decode.
 """
 
 from __future__ import annotations

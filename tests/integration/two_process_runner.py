@@ -389,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
         rt_plant, rt_sup = (rt + 10, max(1, rt - 10)) if rt > 0 else (0, 0)
         nodes["afc-sim-plant"] = start(
             "afc-sim-plant",
-            [*node_bus, "--scenario", "fault-free", "--command-timeout", "0.15"],
+            [*node_bus, "--scenario", "fault-free", "--command-timeout", "0.3"],
             "WheelEncoders",
             rt_plant,
         )
