@@ -22,6 +22,7 @@ import can
 
 from afc_embedded.control.types import Pose
 from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.receive import drain
 from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
 from sim_plant import model
 from sim_plant.faults import FaultSet, FaultSpec, SensorState
@@ -33,7 +34,6 @@ MODE_BRAKE, MODE_VOLTAGE, MODE_WHEEL_VELOCITY = 0, 1, 2
 STATE_OK, STATE_TIMEOUT, STATE_FAULT, STATE_BRAKED = 0, 1, 2, 3
 COUNT_MODULUS = 1 << 24
 YAW_RATE_LIMIT = 3.2
-MAX_FRAMES_PER_TICK = 256
 
 
 @dataclass
@@ -143,23 +143,8 @@ class PlantNode:
 
     def _drain_frames(self, now_ns: int) -> bool:
         got_command = False
-        for _ in range(MAX_FRAMES_PER_TICK):
-            try:
-                msg = self.bus.recv(timeout=0.0)
-            except (can.CanError, OSError, ValueError) as e:
-                log.error("plant: receive failed: %s", e)
-                return got_command
-            if msg is None:
-                return got_command
-            self.counters.frames_received += 1
-            if self.frame_tap is not None:
-                self.frame_tap(msg)
-            if msg.arbitration_id in self._foreign and not msg.is_error_frame:
-                self.counters.frames_foreign += 1
-                continue
-            d = self.codec.decode(msg)
-            if not d.accepted:
-                continue
+        got = drain(self.bus, self.codec, self._foreign, self.counters, self.frame_tap)
+        for d in got.accepted:
             if d.name == "MotorCommand":
                 s = d.signals
                 self._cmd = (int(s["Mode"]), float(s["LeftSetpoint"]), float(s["RightSetpoint"]))
@@ -169,6 +154,8 @@ class PlantNode:
                     self._timed_out = False
             elif d.name == "FaultInject":
                 self._inject(d.signals)
+        if got.error is not None:
+            log.error("plant: receive failed: %s", got.error)
         return got_command
 
     def _inject(self, s: dict[str, float]) -> None:

@@ -37,6 +37,7 @@ from afc_embedded.runtime.lifecycle import (
     step_lifecycle,
 )
 from afc_embedded.runtime.ports import Port
+from afc_embedded.runtime.receive import drain
 from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
 
 log = logging.getLogger("afc.controller")
@@ -45,7 +46,6 @@ CONSUMED = ("WheelEncoders", "ImuYawRate", "DriveCommand", "PlantStatus")
 MODE_BRAKE, MODE_VOLTAGE = 0, 1
 DRIVER_FAULT, DRIVER_TIMEOUT = 2, 1
 CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
-MAX_FRAMES_PER_TICK = 256
 # Consecutive agreeing DriveCommand frames (20 ms each) before a run/release counts.
 ARM_DEBOUNCE = 3
 # Protected streams sent once per control period: NO_NEW_DATA is checked for them per tick.
@@ -168,25 +168,9 @@ class ControllerNode:
                     self.codec.check_no_data(name)
 
     def _drain_frames(self, now_ns: int, fresh: set[str]) -> None:
-        for _ in range(MAX_FRAMES_PER_TICK):
-            try:
-                msg = self.bus.recv(timeout=0.0)
-            except (can.CanError, OSError, ValueError) as e:
-                self._bus_error(f"receive failed: {e}")
-                return
-            if msg is None:
-                return
-            self.counters.frames_received += 1
-            if self.frame_tap is not None:
-                self.frame_tap(msg)
-            # Frames of other nodes' messages (and our own, echoed by udp_multicast) are not
-            # decoded: their counters are not ours to check.
-            if msg.arbitration_id in self._foreign and not msg.is_error_frame:
-                self.counters.frames_foreign += 1
-                continue
-            d = self.codec.decode(msg)
-            if not d.accepted or d.name is None:
-                continue
+        got = drain(self.bus, self.codec, self._foreign, self.counters, self.frame_tap)
+        for d in got.accepted:
+            assert d.name is not None  # drain returns accepted frames only
             fresh.add(d.name)
             if d.name == "WheelEncoders":
                 self._on_encoders(d.signals, now_ns)
@@ -196,7 +180,10 @@ class ControllerNode:
                 self._on_drive(d.signals, now_ns)
             elif d.name == "PlantStatus":
                 self.plant_status.put(d.signals, now_ns)
-        self.counters.rx_backlog += 1
+        if got.error is not None:
+            self._bus_error(f"receive failed: {got.error}")
+        elif got.full:
+            self.counters.rx_backlog += 1
 
     def _on_encoders(self, sig: dict[str, float], now_ns: int) -> None:
         if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:
