@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from afc_embedded.control.registry import CONTROLLERS, SECTIONS, build_law
 from afc_embedded.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -20,7 +21,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-CONTROLLERS = ("antifragile",)
+__all__ = ["CONTROLLERS", "ControllerConfig", "load_config"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +67,9 @@ class ControllerConfig:
     # Overrides of the law's parameter dataclasses, by field name; validated on build.
     antifragile: Mapping[str, float] = field(default_factory=dict)
     inner_pid: Mapping[str, float] = field(default_factory=dict)
+    # The other laws' sections ([robust], [adaptive], [resilient], [pid], [limits], ...:
+    # control/registry.py SECTIONS), by section name.
+    law_params: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
 
     def validate(self, where: str = "config") -> ControllerConfig:
         if self.controller not in CONTROLLERS:
@@ -107,19 +111,25 @@ class ControllerConfig:
                 f"{where}: safety.overrun_budget: expected an integer in 1..100, "
                 f"got {s.overrun_budget!r}"
             )
-        for section in ("antifragile", "inner_pid"):
-            for k, v in getattr(self, section).items():
+        unknown = sorted(set(self.law_params) - set(SECTIONS))
+        if unknown:
+            raise ConfigError(
+                f"{where}: unknown section(s) {', '.join(unknown)}; expected {', '.join(SECTIONS)}"
+            )
+        tables = {"antifragile": self.antifragile, "inner_pid": self.inner_pid, **self.law_params}
+        for section, table in tables.items():
+            for k, v in table.items():
                 if not isinstance(v, (int, float, bool)) or not math.isfinite(float(v)):
                     raise ConfigError(
                         f"{where}: {section}.{k}: expected a finite number, got {v!r}"
                     )
-        # The law's own parameter checks (unknown keys, signs) run now, before any bus opens.
-        from afc_embedded.control.cascade import build_cascade
-
-        try:
-            build_cascade(self)
-        except ConfigError as e:
-            raise ConfigError(f"{where}: {e}") from None
+        # Every law's own parameter checks (unknown keys, signs) run now, before any bus
+        # opens: all of them, since a live switch may select any.
+        for name in CONTROLLERS:
+            try:
+                build_law(self, name)
+            except ConfigError as e:
+                raise ConfigError(f"{where}: {e}") from None
         return self
 
 
@@ -158,6 +168,7 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
         raise ConfigError(f"{where}: not valid TOML: {e}") from None
     cfg = base or ControllerConfig()
     top: dict[str, Any] = {}
+    law_params: dict[str, dict[str, Any]] = dict(cfg.law_params)  # type: ignore[arg-type]
     for key, value in raw.items():
         if key == "geometry":
             top[key] = _section(where, GeometryConfig, value, key)
@@ -169,14 +180,20 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
             top[key] = dict(value)
+        elif key in SECTIONS:
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}: [{key}]: expected a table")
+            law_params[key] = dict(value)
         elif key in ("controller", "trajectory", "trajectory_scale", "waypoints_file"):
             top[key] = value
         else:
             raise ConfigError(
                 f"{where}: unknown key {key!r}; expected controller, trajectory, "
                 "trajectory_scale, waypoints_file, [geometry], [rates], [safety], "
-                "[antifragile], [inner_pid]"
+                + ", ".join(f"[{name}]" for name in SECTIONS)
             )
+    if law_params:
+        top["law_params"] = law_params
     try:
         out = replace(cfg, **top)
     except TypeError as e:  # pragma: no cover - guarded by the key checks above

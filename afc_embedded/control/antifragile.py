@@ -123,6 +123,10 @@ class AntifragileOuterLoop:
         p = self.params
         return AntifragileState(min(max(v_c_mps, p.v_min_mps), p.v_max_mps), 0.0)
 
+    def engage(self, body: BodyCommand) -> AntifragileState:
+        """Bumpless start of a live switch: the integrator takes the last commanded speed."""
+        return self.initial_state(body.v_mps)
+
     def step(
         self,
         state: AntifragileState,

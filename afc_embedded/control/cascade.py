@@ -1,28 +1,23 @@
-"""The two nested loops of the paper's Fig. 3 as one pure law.
+"""The two nested loops of the paper's Fig. 3 as one pure law, for every controller.
 
-Outer loop (kinematic, eqs. 9-15) every ``n_outer`` control ticks gives (v_c, omega_c);
-eq. 18 turns that into wheel-speed targets; the inner loop (a singular-perturbation PID per
-wheel, eqs. 6-7) runs every tick and gives motor voltages. Time-scale separation is literal
-here: the inner loop runs ``n_outer`` times per outer step.
+Outer loop (the law: ANTIFRAGILE, ROBUST, ADAPTIVE or RESILIENT) every ``n_outer`` control
+ticks gives a body command (v, omega); the shared limits layer (``limits.py``) bounds it and
+its rates; eq. 18 (``kinematics.wheel_setpoints``, geometry as arguments) turns it into
+wheel-speed targets; the inner loop (a PID per wheel: singular-perturbation for ANTIFRAGILE,
+conventional for the others) runs every tick and gives motor voltages. Time-scale separation
+is literal here: the inner loop runs ``n_outer`` times per outer step.
+
+Which law and which inner loop a controller name means is decided in ``registry.py``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import Any, Protocol
 
-from afc_embedded.config import ControllerConfig
-from afc_embedded.control.antifragile import (
-    AntifragileOuterLoop,
-    AntifragileParams,
-    AntifragileState,
-)
-from afc_embedded.control.inner_pid import (
-    PidState,
-    SingularPerturbationPid,
-    SingularPerturbationPidParams,
-)
+from afc_embedded.control.inner_pid import PidState, SingularPerturbationPid
 from afc_embedded.control.kinematics import wheel_setpoints
+from afc_embedded.control.limits import LimiterState, LimitsParams, limit_body
 from afc_embedded.control.types import (
     BodyCommand,
     LawStatus,
@@ -32,27 +27,45 @@ from afc_embedded.control.types import (
 )
 from afc_embedded.errors import ConfigError
 
+__all__ = ["CascadeState", "OuterLaw", "TrackingCascade", "override"]
+
+
+class OuterLaw(Protocol):
+    """What the cascade needs of an outer law (pure; explicit dt)."""
+
+    def initial_state(self) -> Any: ...
+
+    def engage(self, body: BodyCommand) -> Any:
+        """A state whose next command continues from ``body`` (bumpless live switch)."""
+        ...
+
+    def step(
+        self, state: Any, ref: ReferenceSample, meas: Measured, dt_s: float
+    ) -> tuple[Any, BodyCommand, LawStatus]: ...
+
 
 @dataclass(frozen=True, slots=True)
 class CascadeState:
-    outer: AntifragileState
+    outer: Any
     left: PidState
     right: PidState
     targets: WheelSpeeds = field(default_factory=lambda: WheelSpeeds(0.0, 0.0))
     body: BodyCommand = field(default_factory=lambda: BodyCommand(0.0, 0.0))
     ticks: int = 0
     outer_status: LawStatus = field(default_factory=LawStatus)
+    limiter: LimiterState = field(default_factory=LimiterState)
 
 
 class TrackingCascade:
     def __init__(
         self,
-        outer: AntifragileOuterLoop,
+        outer: OuterLaw,
         inner: SingularPerturbationPid,
         wheel_radius_m: float,
         half_track_m: float,
         control_period_s: float,
         n_outer: int,
+        limits: LimitsParams | None = None,
     ) -> None:
         self.outer = outer
         self.inner = inner
@@ -61,19 +74,47 @@ class TrackingCascade:
         self.dt = control_period_s
         self.n_outer = n_outer
         self.outer_dt = control_period_s * n_outer
+        self.limits = limits if limits is not None else LimitsParams()
 
     def initial_state(self) -> CascadeState:
         return CascadeState(
             self.outer.initial_state(), self.inner.initial_state(), self.inner.initial_state()
         )
 
+    def engage_from(self, s: CascadeState) -> CascadeState:
+        """Take over from another cascade's state without a step in the set-points.
+
+        The new law starts from a state that reproduces the last (limited) body command, the
+        limiter keeps its last output and acceleration (so the next targets move by at most
+        one period's allowed change), the wheel PIDs keep their integrators (so the voltages
+        do not step either) and the outer-step phase is kept.
+        """
+        return CascadeState(
+            self.outer.engage(s.body),
+            s.left,
+            s.right,
+            s.targets,
+            s.body,
+            s.ticks,
+            LawStatus(),
+            s.limiter,
+        )
+
     def step(
         self, s: CascadeState, ref: ReferenceSample, meas: Measured, wheels: WheelSpeeds
     ) -> tuple[CascadeState, tuple[float, float], LawStatus]:
         outer_state, targets, body, ostatus = s.outer, s.targets, s.body, s.outer_status
+        limiter = s.limiter
+        fallback = False
         if s.ticks % self.n_outer == 0:
-            outer_state, body, ostatus = self.outer.step(s.outer, ref, meas, self.outer_dt)
+            outer_state, request, ostatus = self.outer.step(s.outer, ref, meas, self.outer_dt)
+            limiter, body, lclamped = limit_body(
+                s.limiter, request, self.limits, self.outer_dt, self.r, self.b
+            )
+            if lclamped:
+                ostatus = replace(ostatus, clamped=ostatus.clamped + lclamped)
             targets = wheel_setpoints(body, self.r, self.b)
+            fallback = ostatus.fallback
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
         status = LawStatus(
@@ -81,8 +122,9 @@ class TrackingCascade:
             finite=ostatus.finite and sl.finite and sr.finite,
             regime=ostatus.regime,
             values=ostatus.values,
+            fallback=fallback,
         )
-        new = CascadeState(outer_state, left, right, targets, body, s.ticks + 1, ostatus)
+        new = CascadeState(outer_state, left, right, targets, body, s.ticks + 1, ostatus, limiter)
         return new, (ul, ur), status
 
     def hold(
@@ -94,7 +136,8 @@ class TrackingCascade:
         return replace(s, left=left, right=right, targets=targets), (ul, ur)
 
 
-def _override(cls: type[Any], values: dict[str, Any], section: str) -> Any:
+def override(cls: type[Any], values: dict[str, Any], section: str) -> Any:
+    """``cls()`` with the TOML section's values; unknown keys and bad values name the section."""
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
@@ -105,17 +148,3 @@ def _override(cls: type[Any], values: dict[str, Any], section: str) -> Any:
         return replace(cls(), **values)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"[{section}]: {e}") from None
-
-
-def build_cascade(cfg: ControllerConfig) -> TrackingCascade:
-    outer_params = _override(AntifragileParams, dict(cfg.antifragile), "antifragile")
-    pid_params = _override(SingularPerturbationPidParams, dict(cfg.inner_pid), "inner_pid")
-    n_outer = round(cfg.rates.outer_period_s / cfg.rates.control_period_s)
-    return TrackingCascade(
-        AntifragileOuterLoop(outer_params),
-        SingularPerturbationPid(pid_params),
-        cfg.geometry.wheel_radius_m,
-        cfg.geometry.half_track_m,
-        cfg.rates.control_period_s,
-        n_outer,
-    )

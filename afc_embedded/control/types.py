@@ -81,6 +81,9 @@ class LawStatus:
     finite: bool = True
     regime: str = ""
     values: dict[str, float] = field(default_factory=dict)
+    # True when the law could not compute its own command this step and used its documented
+    # fallback (the MPC's solver failed or ran past its budget); counted by the node.
+    fallback: bool = False
 
 
 def all_finite(*xs: float) -> bool:

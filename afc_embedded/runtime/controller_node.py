@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import can
 
 from afc_embedded.config import ControllerConfig
-from afc_embedded.control.cascade import CascadeState, TrackingCascade, build_cascade
+from afc_embedded.control.cascade import CascadeState, TrackingCascade
 from afc_embedded.control.kinematics import tracking_errors
+from afc_embedded.control.registry import LAWS, build_cascade
 from afc_embedded.control.types import Measured, Pose, ReferenceSample, WheelSpeeds
 from afc_embedded.estimation.odometry import (
     OdometryParams,
@@ -45,7 +46,7 @@ log = logging.getLogger("afc.controller")
 CONSUMED = ("WheelEncoders", "ImuYawRate", "DriveCommand", "PlantStatus")
 MODE_BRAKE, MODE_VOLTAGE = 0, 1
 DRIVER_FAULT, DRIVER_TIMEOUT = 2, 1
-CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
+CONTROLLER_IDS = {name: spec.value for name, spec in LAWS.items()}
 # Consecutive agreeing DriveCommand frames (20 ms each) before a run/release counts.
 ARM_DEBOUNCE = 3
 # Protected streams sent once per control period: NO_NEW_DATA is checked for them per tick.

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from afc_embedded.config import ControllerConfig, load_config
-from afc_embedded.control.cascade import build_cascade
+from afc_embedded.control.registry import build_cascade
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "chair.toml"
 
@@ -15,5 +15,5 @@ def test_example_config_is_the_documented_defaults() -> None:
     d = ControllerConfig()
     assert (cfg.geometry, cfg.rates, cfg.safety) == (d.geometry, d.rates, d.safety)
     ex, de = build_cascade(cfg), build_cascade(d)
-    assert ex.outer.params == de.outer.params
+    assert ex.outer.params == de.outer.params  # type: ignore[attr-defined]
     assert ex.inner.params == de.inner.params
