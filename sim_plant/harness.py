@@ -28,6 +28,7 @@ from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.node import PlantNode
 from sim_plant.scenario import load_scenario
+from sim_plant.switch_report import law_report
 
 _channels = itertools.count()
 
@@ -43,6 +44,8 @@ class LoopOptions:
     duration_s: float | None = None
     dbc: str | None = None
     plant_params: model.ChairParams = field(default_factory=model.ChairParams)
+    # Live law switches the supervisor asks for: (seconds, ControllerSelect value).
+    switches: tuple[tuple[float, int], ...] = ()
 
 
 @dataclass
@@ -78,7 +81,9 @@ class ClosedLoop:
             initial_pose=self.trajectory.start_pose,
         )
         self.supervisor = SupervisorNode(
-            self.buses[1], codecs[1], SupervisorScript(arm_at_s=opts.arm_at_s)
+            self.buses[1],
+            codecs[1],
+            SupervisorScript(arm_at_s=opts.arm_at_s, switches=opts.switches),
         )
         self.controller = ControllerNode(
             self.buses[2], codecs[2], opts.controller, self.clock, provider
@@ -153,6 +158,7 @@ class ClosedLoop:
             "control_exec_mean_ms": stats.exec_mean_s * 1e3,
             "control_exec_max_ms": stats.exec_max_ns / 1e6,
             "plant_command_timeouts": self.plant.counters.command_timeouts,
+            **law_report(c),
         }
 
     def close(self) -> None:

@@ -20,6 +20,8 @@ from tqdm import tqdm
 
 from afc_embedded import __version__
 from afc_embedded.cli.common import OneLineParser, fail, positive_float, setup_logging
+from afc_embedded.cli.law_report import law_lines
+from afc_embedded.cli.supervisor import switch_spec
 from afc_embedded.config import CONTROLLERS, ControllerConfig, load_config
 from afc_embedded.errors import AfcError
 
@@ -83,6 +85,15 @@ def build_parser() -> argparse.ArgumentParser:
         default="afc-demo.png",
         help="where to write the plot (default afc-demo.png)",
     )
+    p.add_argument(
+        "--switch-at",
+        action="append",
+        default=[],
+        type=switch_spec,
+        metavar="S:LAW",
+        help="switch the control law live after S seconds (bumpless, through "
+        "DriveCommand.ControllerSelect), e.g. --switch-at 30:adaptive; repeatable",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not write a plot")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
@@ -104,6 +115,7 @@ def format_report(r: dict[str, Any]) -> str:
         f"  control loop: period {r['control_period_mean_ms']:.3f} ms, cost mean "
         f"{r['control_exec_mean_ms']:.3f} ms / max {r['control_exec_max_ms']:.3f} ms; "
         f"final state {r['final_state']} ({r['stop_reason']})",
+        *law_lines(r),
     ]
     return "\n".join(lines)
 
@@ -131,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
                 realtime=args.realtime,
                 duration_s=args.duration,
                 dbc=args.dbc,
+                switches=tuple(sorted(args.switch_at)),
             )
         )
     except (AfcError, ValueError, OSError) as e:

@@ -19,6 +19,7 @@ from afc_embedded.cli.common import (
     positive_float,
     setup_logging,
 )
+from afc_embedded.control.registry import CONTROLLERS
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, open_bus
@@ -29,8 +30,16 @@ from afc_embedded.runtime.supervisor_node import (
     SupervisorNode,
     SupervisorScript,
 )
+from afc_embedded.runtime.switching import parse_switch
 
 PROG = "afc-supervisor"
+
+
+def switch_spec(text: str) -> tuple[float, int]:
+    try:
+        return parse_switch(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,6 +76,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="trajectory to select (default: keep the controller's own)",
     )
     p.add_argument(
+        "--switch-at",
+        action="append",
+        default=[],
+        type=switch_spec,
+        metavar="S:LAW",
+        help="after S seconds, ask the controller to switch to LAW live (bumpless), one of "
+        + ", ".join(CONTROLLERS)
+        + "; repeatable, e.g. --switch-at 30:adaptive --switch-at 45:antifragile",
+    )
+    p.add_argument(
         "--duration",
         type=positive_float,
         metavar="S",
@@ -96,7 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
     script = SupervisorScript(
-        args.arm_after, args.release_after, args.stop_after, TRAJECTORY_SELECT[args.trajectory]
+        args.arm_after,
+        args.release_after,
+        args.stop_after,
+        TRAJECTORY_SELECT[args.trajectory],
+        tuple(sorted(args.switch_at)),
     )
     stop = StopFlag()
     stop.install()

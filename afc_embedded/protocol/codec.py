@@ -194,6 +194,7 @@ class _Message:
         "cycle_time_s",
         "data_id_list",
         "dbc",
+        "defaults",
         "frame_id",
         "multiplexer",
         "name",
@@ -225,6 +226,14 @@ class _Message:
             for n, s in self.signals.items()
             if s.pages is None and n not in (E2E_CRC_SIGNAL, E2E_COUNTER_SIGNAL)
         )
+        # Signals whose DBC declares a GenSigStartValue may be left out by a sender: they
+        # take that value (a signal added later, e.g. DriveCommand.ControllerSelect = KEEP,
+        # does not break existing senders). Every other signal stays mandatory.
+        self.defaults: dict[str, float] = {
+            s.name: s.raw_initial * s.scale + s.offset
+            for s in dbc.signals
+            if s.raw_initial is not None and s.name in self.plain_signals
+        }
         pages: dict[int, set[str]] = {}
         for sig in self.signals.values():
             for page in sig.pages or ():
@@ -494,7 +503,8 @@ class WheelchairCodec:
         """Encode one frame, strictly.
 
         Every signal of the message (for a multiplexed message: the multiplexor and the
-        signals of its page) must be given, finite, in range; enum signals take an ``int`` or
+        signals of its page) except those with a DBC start value (GenSigStartValue) must be
+        given, finite, in range; enum signals take an ``int`` or
         their label. Protected messages get the next sender counter and their CRC; ``counter``
         forces a counter (replay/skip tests) without advancing the sender's own sequence.
         """
@@ -516,6 +526,8 @@ class WheelchairCodec:
             if page not in msg.page_signals:
                 raise EncodeError(f"{name}.{msg.multiplexer} has no page {page}")
             required |= msg.page_signals[page]
+        for key in msg.defaults.keys() - values.keys():
+            values[key] = msg.defaults[key]
         missing = sorted(required - values.keys())
         if missing:
             raise EncodeError(f"{name}: missing signals {', '.join(missing)}")

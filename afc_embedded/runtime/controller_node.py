@@ -40,6 +40,7 @@ from afc_embedded.runtime.lifecycle import (
 from afc_embedded.runtime.ports import Port
 from afc_embedded.runtime.receive import drain
 from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
+from afc_embedded.runtime.switching import SwitchMonitor, requested_law
 
 log = logging.getLogger("afc.controller")
 
@@ -64,6 +65,8 @@ class ControllerCounters:
     plausibility: int = 0
     rx_backlog: int = 0
     nonzero_commands: int = 0
+    law_fallbacks: int = 0  # outer steps in which the law used its fallback (MPC)
+    law_switches: int = 0  # live switches of the control law
 
 
 class ControllerNode:
@@ -98,7 +101,14 @@ class ControllerNode:
         self.plant_status = Port(int(0.5e9))
         self.lifecycle = Lifecycle()
         self.counters = ControllerCounters()
-        self.cascade: TrackingCascade = build_cascade(config)
+        # Every registered law is built once (a live switch allocates nothing).
+        self.laws: dict[str, TrackingCascade] = {
+            name: build_cascade(config, name) for name in LAWS
+        }
+        self.active_law = config.controller
+        self._requested_law: str | None = None
+        self.switch_monitor = SwitchMonitor(window=self.laws[self.active_law].n_outer * 2)
+        self.cascade: TrackingCascade = self.laws[self.active_law]
         self.cascade_state: CascadeState = self.cascade.initial_state()
         self._dt_s = r.control_period_s
         self._enc_cycle_s = codec.cycle_time_s("WheelEncoders")
@@ -221,6 +231,7 @@ class ControllerNode:
         if self._drive_streak >= ARM_DEBOUNCE:
             self._drive_confirmed = key
         self.drive.put(sig, now_ns)
+        self._requested_law = requested_law(int(sig.get("ControllerSelect", 0)), self.active_law)
 
     def _check_overrun(self) -> None:
         # Activations lost since the last tick, as the scheduler counted them on the node's
@@ -314,8 +325,24 @@ class ControllerNode:
         self._stop_braked = state is not NodeState.INIT
         return MODE_BRAKE, (0.0, 0.0)
 
+    def _switch_law(self, name: str, t_s: float) -> None:
+        """Live switch, bumpless: the new law takes over the running cascade's state."""
+        new = self.laws[name]
+        if self.lifecycle.state is NodeState.RUNNING:
+            self.cascade_state = new.engage_from(self.cascade_state)
+            self.switch_monitor.switched(t_s, self.active_law, name)
+        else:
+            self.cascade_state = new.initial_state()
+        log.info("control law: %s -> %s", self.active_law, name)
+        self.cascade, self.active_law = new, name
+        self.counters.law_switches += 1
+
     def _track(self, now_ns: int) -> tuple[int, tuple[float, float]]:
         t_ref = (now_ns - self._arm_ns) / 1e9
+        if self._requested_law is not None:
+            name, self._requested_law = self._requested_law, None
+            if name != self.active_law:
+                self._switch_law(name, t_ref)
         ref = self.trajectory.sample(t_ref)
         self.last_reference = ref
         o = self.odometry
@@ -330,6 +357,8 @@ class ControllerNode:
             volts, ok = (0.0, 0.0), False
         else:
             ok = status.finite and math.isfinite(volts[0]) and math.isfinite(volts[1])
+            self.counters.law_fallbacks += status.fallback
+            self.switch_monitor.observe(self.cascade_state.targets, volts)
         self.last_errors = tracking_errors(ref.pose, o.pose)
         if not ok:
             self.counters.not_finite += 1
@@ -429,10 +458,11 @@ class ControllerNode:
             "ControllerStatus",
             {
                 "NodeState": int(self.lifecycle.state),
-                "ActiveController": CONTROLLER_IDS[self.cfg.controller],
+                "ActiveController": CONTROLLER_IDS[self.active_law],
                 "StopReason": int(self.lifecycle.reason),
                 "E2EErrors": min(self.codec.e2e_error_count(), 65535),
                 "Overruns": min(self.scheduler.overruns(), 255),
+                "LawFallbacks": min(self.counters.law_fallbacks, 15),
                 "LastCycleTime": min(st.exec_last_ns / 1e6, 25.0),
             },
         )

@@ -28,6 +28,16 @@ class SupervisorScript:
     release_at_s: float | None = None
     stop_at_s: float | None = None
     trajectory_select: int = 0
+    # Live law switches: (seconds since start, ControllerSelect value), in time order.
+    switches: tuple[tuple[float, int], ...] = ()
+
+    def controller_select(self, t_s: float) -> int:
+        """ControllerSelect at ``t_s``: the last switch due, 0 (KEEP) before the first."""
+        value = 0
+        for at_s, select in self.switches:
+            if t_s >= at_s:
+                value = select
+        return value
 
     def run_request(self, t_s: float) -> bool:
         if t_s < self.arm_at_s:
@@ -57,7 +67,7 @@ class SupervisorNode:
         # 16 frames of one E2E counter cycle and only touches them when the request changes.
         self.kernel_periodic = kernel_periodic
         self._task: can.broadcastmanager.CyclicSendTaskABC | None = None
-        self._content: tuple[int, int, int] | None = None
+        self._content: tuple[int, ...] | None = None
         period = int(codec.cycle_time_s("DriveCommand") * 1e9)
         self.scheduler = FixedRateScheduler(
             "supervisor", [PeriodicTask("drive", period, self._tick)]
@@ -73,6 +83,7 @@ class SupervisorNode:
             int(self.script.run_request(t)),
             int(self.script.stop_request(t)),
             self.script.trajectory_select,
+            self.script.controller_select(t),
         )
         if self.kernel_periodic:
             self._kernel_send(content)
@@ -85,17 +96,20 @@ class SupervisorNode:
             self._send_failed(e)
 
     @staticmethod
-    def _signals(content: tuple[int, int, int]) -> dict[str, float | int]:
-        run, stop, traj = content
-        return {"RunRequest": run, "StopRequest": stop, "TrajectorySelect": traj}
+    def _signals(content: tuple[int, ...]) -> dict[str, float | int]:
+        run, stop, traj = content[:3]
+        out = {"RunRequest": run, "StopRequest": stop, "TrajectorySelect": traj}
+        if len(content) > 3:
+            out["ControllerSelect"] = content[3]
+        return out
 
-    def counter_cycle(self, content: tuple[int, int, int]) -> list[can.Message]:
+    def counter_cycle(self, content: tuple[int, ...]) -> list[can.Message]:
         """One full E2E counter cycle (counters 0..15) of the same DriveCommand content."""
         return [
             self.codec.encode("DriveCommand", self._signals(content), counter=k) for k in range(16)
         ]
 
-    def _kernel_send(self, content: tuple[int, int, int]) -> None:
+    def _kernel_send(self, content: tuple[int, ...]) -> None:
         if content == self._content:
             return
         frames = self.counter_cycle(content)

@@ -206,12 +206,35 @@ def test_non_finite_and_out_of_range_rejected(name: str, page: int | None, signa
             codec.encode(name, values)
 
 
+# Signals the DBC gives a GenSigStartValue: a sender may leave them out.
+OPTIONAL_SIGNALS = {("DriveCommand", "ControllerSelect")}
+
+
+def test_signal_with_start_value_may_be_left_out() -> None:
+    codec = fresh()
+    values = nominal("DriveCommand", None)
+    del values["ControllerSelect"]
+    db = BASE.database
+    left_out = db.decode_message(
+        "DriveCommand", codec.encode("DriveCommand", values).data, decode_choices=False
+    )
+    given = db.decode_message(
+        "DriveCommand",
+        codec.encode("DriveCommand", {**values, "ControllerSelect": 3}).data,
+        decode_choices=False,
+    )
+    assert int(left_out["ControllerSelect"]) == 0  # KEEP
+    assert int(given["ControllerSelect"]) == 3
+
+
 @pytest.mark.parametrize(("name", "page"), LAYOUTS)
 def test_missing_and_unknown_signals_rejected(name: str, page: int | None) -> None:
     codec = fresh()
     for sig in layout_signals(name, page):
         values = nominal(name, page)
         del values[sig]
+        if (name, sig) in OPTIONAL_SIGNALS:
+            continue  # DBC start value: test_signal_with_start_value_may_be_left_out
         with pytest.raises(EncodeError):
             codec.encode(name, values)
     with pytest.raises(EncodeError, match="no signal"):

@@ -21,7 +21,7 @@ ALL = "all"
 # id, name, sender, receivers, cycle ms (None = event), E2E, signals besides E2E_CRC/Counter
 CONTRACT: list[tuple[int, str, str, set[str] | str, int | None, bool, set[str]]] = [
     (0x010, "DriveCommand", "SUPERVISOR", {"AFC"}, 20, True,
-     {"RunRequest", "StopRequest", "TrajectorySelect"}),
+     {"RunRequest", "StopRequest", "TrajectorySelect", "ControllerSelect"}),
     (0x020, "MotorCommand", "AFC", {"PLANT"}, 10, True,
      {"Mode", "LeftSetpoint", "RightSetpoint"}),
     (0x030, "WheelEncoders", "PLANT", {"AFC"}, 10, True, {"LeftCount", "RightCount"}),
@@ -30,7 +30,7 @@ CONTRACT: list[tuple[int, str, str, set[str] | str, int | None, bool, set[str]]]
      {"DriverState", "ActiveFaults", "CommandErrors"}),
     (0x041, "ControllerStatus", "AFC", ALL, 100, True,
      {"NodeState", "ActiveController", "StopReason", "E2EErrors", "Overruns",
-      "LastCycleTime"}),
+      "LawFallbacks", "LastCycleTime"}),
     (0x100, "TrackingState", "AFC", ALL, 50, False,
      {"Page", "PoseX", "PoseY", "Heading", "XError", "YError", "HeadingError"}),
     (0x110, "FaultDiagnosis", "AFC", ALL, 100, False,
@@ -45,6 +45,8 @@ CONTRACT: list[tuple[int, str, str, set[str] | str, int | None, bool, set[str]]]
 ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("DriveCommand", "TrajectorySelect"): {
         0: "KEEP", 1: "ARTEMIC", 2: "FIGURE_EIGHT", 3: "WAYPOINTS"},
+    ("DriveCommand", "ControllerSelect"): {
+        0: "KEEP", 1: "ANTIFRAGILE", 2: "ROBUST", 3: "ADAPTIVE", 4: "RESILIENT"},
     ("MotorCommand", "Mode"): {0: "BRAKE", 1: "VOLTAGE", 2: "WHEEL_VELOCITY"},
     ("PlantStatus", "DriverState"): {
         0: "OK", 1: "COMMAND_TIMEOUT_STOP", 2: "FAULT", 3: "BRAKED"},
