@@ -148,6 +148,7 @@ class AdaptiveMpc:
         self._box_hi = np.tile([p.v_max_mps, p.omega_max_radps], n)
         self._rate = np.tile([p.accel_max_mps2 * T, p.alpha_max_radps2 * T], n)
         self._R = np.tile([p.r_v, p.r_omega], n)
+        self._diag = np.diag_indices(nu)
         self._l = np.zeros(2 * nu)
         self._u = np.zeros(2 * nu)
         self._solver = osqp.OSQP()
@@ -227,17 +228,20 @@ class AdaptiveMpc:
         w_ref = ref.omega_radps + ref.alpha_radps2 * ks
         if not (np.isfinite(v_ref).all() and np.isfinite(w_ref).all()):
             return AdaptiveState(), _ZERO, LawStatus(finite=False, regime="invalid")
-        self._prediction(v_ref, w_ref)
-        q_y = p.q_y * (1.0 + p.c_y * abs(float(e0[1])))
-        qdiag = np.tile([p.q_x, q_y, p.q_phi], n)
-        qdiag[-3:] *= p.terminal_factor
-        gq = self._gamma.T * qdiag  # Gamma' Q
-        hess = gq @ self._gamma
-        hess[np.diag_indices_from(hess)] += self._R
-        grad = gq @ (self._phi @ e0)
+        with np.errstate(all="ignore"):  # overflow is caught by the finiteness check below
+            self._prediction(v_ref, w_ref)
+            q_y = p.q_y * (1.0 + p.c_y * abs(float(e0[1])))
+            qdiag = np.tile([p.q_x, q_y, p.q_phi], n)
+            qdiag[-3:] *= p.terminal_factor
+            gq = self._gamma.T * qdiag  # Gamma' Q
+            hess = gq @ self._gamma
+            hess[self._diag] += self._R
+            grad = gq @ (self._phi @ e0)
         uref = np.empty(2 * n)
         uref[0::2] = v_ref
         uref[1::2] = w_ref
+        if not (np.isfinite(hess).all() and np.isfinite(grad).all()):
+            return AdaptiveState(), _ZERO, LawStatus(finite=False, regime="invalid")
         nu = 2 * n
         lo, hi = self._l, self._u
         lo[:nu] = self._box_lo - uref
@@ -256,8 +260,6 @@ class AdaptiveMpc:
             hi[nu:] = self._rate - duref
             lo[nu : nu + 2] = -1e30
             hi[nu : nu + 2] = 1e30
-        if not (np.isfinite(hess).all() and np.isfinite(grad).all()):
-            return AdaptiveState(), _ZERO, LawStatus(finite=False, regime="invalid")
         self._solver.update(Px=hess[self._p_rows, self._p_cols], q=grad, l=lo, u=hi)
         res = self._solver.solve(raise_error=False)
         self.solves += 1

@@ -102,9 +102,7 @@ class ControllerNode:
         self.lifecycle = Lifecycle()
         self.counters = ControllerCounters()
         # Every registered law is built once (a live switch allocates nothing).
-        self.laws: dict[str, TrackingCascade] = {
-            name: build_cascade(config, name) for name in LAWS
-        }
+        self.laws: dict[str, TrackingCascade] = {name: build_cascade(config, name) for name in LAWS}
         self.active_law = config.controller
         self._requested_law: str | None = None
         self.switch_monitor = SwitchMonitor(window=self.laws[self.active_law].n_outer * 2)
