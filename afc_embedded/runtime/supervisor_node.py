@@ -98,7 +98,11 @@ class SupervisorNode:
     @staticmethod
     def _signals(content: tuple[int, ...]) -> dict[str, float | int]:
         run, stop, traj = content[:3]
-        out = {"RunRequest": run, "StopRequest": stop, "TrajectorySelect": traj}
+        out: dict[str, float | int] = {
+            "RunRequest": run,
+            "StopRequest": stop,
+            "TrajectorySelect": traj,
+        }
         if len(content) > 3:
             out["ControllerSelect"] = content[3]
         return out

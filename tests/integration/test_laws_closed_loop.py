@@ -4,6 +4,7 @@ a run; a live switch ANTIFRAGILE -> ADAPTIVE shows no step in the set-points."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 from typing import Any
 
@@ -49,7 +50,7 @@ def test_mpc_respects_every_constraint_on_every_step() -> None:
     applied: list[tuple[float, float]] = []
 
     def hook(loop: ClosedLoop) -> None:
-        law = loop.controller.laws["adaptive"].outer
+        law: Any = loop.controller.laws["adaptive"].outer
         step = law.step
 
         def recording(s: Any, ref: Any, meas: Any, dt: float) -> Any:
@@ -59,14 +60,14 @@ def test_mpc_respects_every_constraint_on_every_step() -> None:
 
         law.step = recording
 
-    r = run(LoopOptions(controller=cfg, duration_s=30.0), hook)
+    run(LoopOptions(controller=cfg, duration_s=30.0), hook)
     # fallbacks (solver past its time budget on a loaded machine) are projected too
     assert len(applied) > 500
     # defaults: v in [0, 1.7] m/s, |omega| <= 2 rad/s, |dv| <= 1.5 m/s^2 * 0.05 s,
     # |d omega| <= 4 rad/s^2 * 0.05 s per outer step
     for v, w in applied:
         assert 0.0 <= v <= 1.7 and abs(w) <= 2.0
-    for (v0, w0), (v1, w1) in zip(applied, applied[1:], strict=False):
+    for (v0, w0), (v1, w1) in itertools.pairwise(applied):
         assert abs(v1 - v0) <= 0.075 + 1e-12
         assert abs(w1 - w0) <= 0.2 + 1e-12
 

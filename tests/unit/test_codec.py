@@ -214,7 +214,7 @@ def test_signal_with_start_value_may_be_left_out() -> None:
     codec = fresh()
     values = nominal("DriveCommand", None)
     del values["ControllerSelect"]
-    db = BASE.database
+    db: Any = BASE.database
     left_out = db.decode_message(
         "DriveCommand", codec.encode("DriveCommand", values).data, decode_choices=False
     )

@@ -32,7 +32,7 @@ def test_registry_is_the_four_laws_and_the_config_choices() -> None:
 
 
 def test_registry_and_dbc_value_tables_agree() -> None:
-    db = cantools.database.load_file(str(DBC))
+    db: Any = cantools.database.load_file(str(DBC))
     active = db.get_message_by_name("ControllerStatus").get_signal_by_name("ActiveController")
     select = db.get_message_by_name("DriveCommand").get_signal_by_name("ControllerSelect")
     assert {int(k): str(v) for k, v in active.choices.items()} == {

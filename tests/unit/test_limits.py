@@ -4,6 +4,7 @@ overshoots by 2x, a chair that backs up after stopping."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from hypothesis import given
@@ -77,7 +78,7 @@ def test_chair_does_not_back_up_after_stopping() -> None:
         vs.append(cmd.v_mps)
     assert min(vs) >= 0.0
     assert vs[-1] == 0.0 and s.a_v == 0.0
-    assert all(b <= a for a, b in zip(vs, vs[1:], strict=False))  # monotone, no oscillation
+    assert all(b <= a for a, b in itertools.pairwise(vs))  # monotone, no oscillation
 
 
 def test_wheel_cap_scales_both_wheels_and_keeps_the_curvature() -> None:
@@ -106,7 +107,7 @@ def test_output_within_limits_for_any_finite_request(
     v0: float, w0: float, a0: float, v: float, w: float
 ) -> None:
     s = LimiterState(v0, a0, w0, 0.0)
-    s2, cmd, _ = limit_body(s, BodyCommand(v, w), P, DT, R, B)
+    _s2, cmd, _ = limit_body(s, BodyCommand(v, w), P, DT, R, B)
     assert math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)
     assert -0.5 - 1e-12 <= cmd.v_mps <= 1.7 + 1e-12
     assert abs(cmd.omega_radps) <= 2.0 + 1e-12
