@@ -80,7 +80,7 @@ def tick_times(name: str, seconds: float) -> list[float]:
         tick(now_ns)
         times.append((clock() - t0) * 1e-9)
 
-    node._control_task.fn = timed  # type: ignore[attr-defined]
+    node._control_task.fn = timed
     try:
         loop.run()
     finally:
@@ -90,7 +90,9 @@ def tick_times(name: str, seconds: float) -> list[float]:
 
 def naive_mpc_times(inputs: list[tuple[ReferenceSample, Measured]], n_steps: int) -> list[float]:
     """The same LTV MPC, built from scratch in cvxpy and solved (OSQP) at every step."""
-    import cvxpy as cp
+    import importlib
+
+    cp: Any = importlib.import_module("cvxpy")  # optional: the [bench] extra
 
     law = AdaptiveMpc()
     p, T, n = law.params, law.T, law.n
