@@ -56,16 +56,22 @@ def _inputs(n: int) -> list[tuple[ReferenceSample, Measured]]:
     return out
 
 
-def outer_step_times(name: str, inputs: list[tuple[ReferenceSample, Measured]]) -> list[float]:
+def outer_step_times(
+    name: str, inputs: list[tuple[ReferenceSample, Measured]]
+) -> tuple[list[float], list[float]]:
+    """Wall time and this thread's CPU time of each step (CPU time leaves out preemption)."""
     law: Any = build_law(ControllerConfig(controller=name)).outer
     s = law.initial_state()
-    times = []
-    clock = time.perf_counter_ns
+    wall, cpu = [], []
+    clock, tclock = time.perf_counter_ns, time.thread_time_ns
     for ref, meas in inputs:
+        c0 = tclock()
         t0 = clock()
         s, _, _ = law.step(s, ref, meas, 0.05)
-        times.append((clock() - t0) * 1e-9)
-    return times
+        t1 = clock()
+        cpu.append((tclock() - c0) * 1e-9)
+        wall.append((t1 - t0) * 1e-9)
+    return wall, cpu
 
 
 def tick_times(name: str, seconds: float) -> list[float]:
@@ -147,7 +153,7 @@ def run(quick: bool) -> dict[str, Any]:
     print(f"{'controller':12s} {'outer step median':>18s} {'p99':>10s}   budget       "
           f"{'control tick median':>20s} {'p99':>10s}")  # fmt: skip
     for name in LAWS:
-        ts = outer_step_times(name, inputs)
+        ts, cpu = outer_step_times(name, inputs)
         tk = tick_times(name, tick_s)
         med, p99 = statistics.median(ts), _pct(ts, 0.99)
         tmed, tp99 = statistics.median(tk), _pct(tk, 0.99)
@@ -158,9 +164,15 @@ def run(quick: bool) -> dict[str, Any]:
             f"{name:12s} {med * 1e6:15.1f} us {p99 * 1e6:7.1f} us   {budget:18s} "
             f"{'ok' if ok else 'MISSED':6s} {tmed * 1e6:12.1f} us {tp99 * 1e6:7.1f} us"
         )
+        print(
+            f"{'':12s} thread CPU time (no preemption): median "
+            f"{statistics.median(cpu) * 1e6:.1f} us, p99 {_pct(cpu, 0.99) * 1e6:.1f} us"
+        )
         out["controllers"][name] = {
             "outer_step_median_s": med,
             "outer_step_p99_s": p99,
+            "outer_step_cpu_median_s": statistics.median(cpu),
+            "outer_step_cpu_p99_s": _pct(cpu, 0.99),
             "outer_steps": len(ts),
             "tick_median_s": tmed,
             "tick_p99_s": tp99,

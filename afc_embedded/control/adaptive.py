@@ -103,7 +103,7 @@ class AdaptiveState:
 
     v_prev: float = 0.0
     omega_prev: float = 0.0
-    plan: tuple[tuple[float, float], ...] = ()
+    plan: tuple[float, ...] = ()  # (v_1, omega_1, v_2, omega_2, ...)
     primed: bool = False
 
 
@@ -169,6 +169,11 @@ class AdaptiveMpc:
         )
         self._gamma = np.zeros((3 * n, nu))
         self._phi = np.zeros((3 * n, 3))
+        self._qbase = np.tile([p.q_x, 0.0, p.q_phi], n)
+        self._qbase[-3:] *= p.terminal_factor
+        self._qy_mask = np.tile([0.0, 1.0, 0.0], n)
+        self._qy_mask[-3:] *= p.terminal_factor
+        self._ks = np.arange(n) * T
         self.solves = 0
 
     # ------------------------------------------------------------------ state
@@ -215,7 +220,7 @@ class AdaptiveMpc:
     ) -> tuple[AdaptiveState, BodyCommand, LawStatus]:
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
-        p, T, n = self.params, self.T, self.n
+        p, n = self.params, self.n
         pose = meas.pose
         cd, sd = math.cos(ref.phi_rad), math.sin(ref.phi_rad)
         dx, dy = pose.x_m - ref.x_m, pose.y_m - ref.y_m
@@ -223,7 +228,7 @@ class AdaptiveMpc:
         if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dphi)):
             return AdaptiveState(), _ZERO, LawStatus(finite=False, regime="invalid")
         e0 = np.array([cd * dx + sd * dy, -sd * dx + cd * dy, math.remainder(dphi, 2 * math.pi)])
-        ks = np.arange(n) * T
+        ks = self._ks
         v_ref = ref.v_mps + ref.a_mps2 * ks
         w_ref = ref.omega_radps + ref.alpha_radps2 * ks
         if not (np.isfinite(v_ref).all() and np.isfinite(w_ref).all()):
@@ -231,8 +236,7 @@ class AdaptiveMpc:
         with np.errstate(all="ignore"):  # overflow is caught by the finiteness check below
             self._prediction(v_ref, w_ref)
             q_y = p.q_y * (1.0 + p.c_y * abs(float(e0[1])))
-            qdiag = np.tile([p.q_x, q_y, p.q_phi], n)
-            qdiag[-3:] *= p.terminal_factor
+            qdiag = self._qbase + q_y * self._qy_mask
             gq = self._gamma.T * qdiag  # Gamma' Q
             hess = gq @ self._gamma
             hess[self._diag] += self._R
@@ -274,13 +278,13 @@ class AdaptiveMpc:
         if ok:
             u_abs = res.x + uref
             v, w = float(u_abs[0]), float(u_abs[1])
-            plan = tuple((float(u_abs[2 * k]), float(u_abs[2 * k + 1])) for k in range(1, n))
+            plan = tuple(u_abs[2:].tolist())
             # warm start of the next solve: the plan shifted by one step, in du of this step
             shifted = np.concatenate([res.x[2:], res.x[-2:]])
             self._solver.warm_start(x=shifted)
         elif state.plan:
-            v, w = state.plan[0]
-            plan = state.plan[1:]
+            v, w = state.plan[0], state.plan[1]
+            plan = state.plan[2:]
         else:
             cmd, _, good = self._fallback_law.command(ref, meas)
             v, w = (cmd.v_mps, cmd.omega_radps) if good else (0.0, 0.0)
