@@ -41,10 +41,11 @@ def _sat(x: float) -> float:
 class RobustParams:
     """Surfaces, reaching gains, the model's beliefs and the limits (SI units)."""
 
-    k1: float = 2.0
-    k2: float = 4.0
+    # tuned by scripts/tune-gains robust on the fault-free circuit (docs/controllers/robust.md)
+    k1: float = 4.0
+    k2: float = 6.0
     k_y: float = 3.0
-    q1: float = 2.0
+    q1: float = 3.0
     q2: float = 4.0
     p1: float = 0.2
     p2: float = 0.3
