@@ -46,13 +46,14 @@ _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 @dataclass(frozen=True, slots=True)
 class AdaptiveParams:
+    # weights tuned by scripts/tune-gains adaptive on the fault-free circuit (adaptive.md)
     horizon: int = 10
-    q_x: float = 10.0
-    q_y: float = 20.0
-    q_phi: float = 2.0
-    c_y: float = 20.0  # 1/m: Q_y doubles at 5 cm of lateral error
+    q_x: float = 20.0
+    q_y: float = 40.0
+    q_phi: float = 4.0
+    c_y: float = 40.0  # 1/m: Q_y doubles at 2.5 cm of lateral error
     r_v: float = 0.1
-    r_omega: float = 0.05
+    r_omega: float = 0.025
     terminal_factor: float = 5.0
     v_max_mps: float = 1.7
     v_min_mps: float = 0.0

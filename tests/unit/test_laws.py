@@ -133,7 +133,10 @@ def near_path(draw: st.DrawFn) -> tuple[ReferenceSample, Measured]:
 @settings(max_examples=40, deadline=None)
 @given(data=st.data())
 def test_mirrored_reference_and_state_give_mirrored_commands(name: str, data: Any) -> None:
-    a, b = outer(name), outer(name)
+    # ADAPTIVE with a solve budget no loaded machine can overrun: its wall-clock fallback
+    # would otherwise make the two runs differ by timing, not by symmetry
+    sections = {"adaptive": {"solve_budget_s": 1.0}} if name == "adaptive" else {}
+    a, b = outer(name, **sections), outer(name, **sections)
     sa, sb = a.initial_state(), b.initial_state()
     tol = 1e-5 if name == "adaptive" else 1e-9  # QP solved to OSQP's tolerance
     for _ in range(4):
