@@ -43,7 +43,7 @@ class ResilientParams:
     kt_large: float = 0.25
     d_small_cm: float = 80.0  # small(d) = clip((d_small_cm - d)/d_span_cm, 0, 1)
     d_span_cm: float = 160.0
-    lookahead_m: float = 0.5
+    lookahead_m: float = 0.25  # scripts/tune-gains resilient, fault-free (resilient.md)
     half_track_m: float = 0.30
     feedforward: bool = True
     v_max_mps: float = 1.7
