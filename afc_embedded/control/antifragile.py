@@ -1,14 +1,14 @@
 """ANTIFRAGILE outer loop: variable-structure (sliding-mode) kinematic controller.
 
 Axenie & Saveriano 2023, section II.B.5, eqs. 9, 11, 14, 15, 16-17; interpretations in
-docs/controllers/antifragile.md and paper-notes section 2(a). Pure law: no I/O, no clock.
+docs/controllers/antifragile.md. Pure law: no I/O, no clock.
 
 Per outer period (default 20 Hz):
   eq. 2/3   errors and error rates from the odometry pose and measured (v_r, omega_r);
   eq. 9     s1 = x_e' + l1 x_e,  s2 = y_e' + l2 y_e + l0 [sgn(y_e)] phi_e;
   eq. 14    v_c' from s1' = -Q1 s1 - P1 sat(s1/Phi1), integrated over dt to give v_c;
   eq. 15    omega_c = omega_d + (...)/(v_r cos(phi_e) + l0 [sgn(y_e)]);
-  regime    (Q, P) blended by d|kappa|/dt of the reference (regime.py, paper-notes 2(c)(ii)).
+  regime    (Q, P) blended by d|kappa|/dt of the reference (regime.py).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Singular-perturbation PID for one wheel motor (paper eqs. 6-7, paper-notes 2(b)).
+"""Singular-perturbation PID for one wheel motor (paper eqs. 6-7).
 
 Reduced motor model at the wheel (inductance L -> 0, the paper's small parameter eps):
     J_eff Omega' = -(N^2 k^2 / R + c) Omega + (N k / R) u

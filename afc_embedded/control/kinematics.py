@@ -1,7 +1,7 @@
 """Unicycle kinematics shared by every controller (paper eqs. 1-3 and 18).
 
 Pure functions, plain ``math`` (they sit on the hot path). SI units: m, rad, s.
-Conventions (paper Fig. 2, paper-notes section 1): errors are *actual minus desired*,
+Conventions (paper Fig. 2): errors are *actual minus desired*,
 expressed in the *desired* frame; ``b`` is half the distance between the driving wheels.
 """
 

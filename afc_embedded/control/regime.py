@@ -1,4 +1,4 @@
-"""Curvature-aware gain scheduling for the ANTIFRAGILE outer loop (paper-notes 2(c)(ii)).
+"""Curvature-aware gain scheduling for the ANTIFRAGILE outer loop (paper section II.B.3).
 
 The paper (section II.B.3 and the discussion of Fig. 6-7) separates a regime where the
 reference is *entering* high curvature ("anticipation") from one where it is *leaving* it

@@ -24,7 +24,7 @@ class ReferenceSample:
     """The virtual (desired) robot at one instant: pose, velocities, their rates, curvature.
 
     ``dkappa_dt_1pms`` is the time derivative of curvature (1/(m s)); the ANTIFRAGILE law
-    uses its sign to tell entering from leaving a bend (paper-notes section 2(c)).
+    uses its sign to tell entering from leaving a bend (docs/controllers/antifragile.md, section 3).
     """
 
     t_s: float
