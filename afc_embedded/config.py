@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from afc_embedded.drives.config import DriveConfig, drive_from_table
 from afc_embedded.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -66,6 +67,8 @@ class ControllerConfig:
     # Overrides of the law's parameter dataclasses, by field name; validated on build.
     antifragile: Mapping[str, float] = field(default_factory=dict)
     inner_pid: Mapping[str, float] = field(default_factory=dict)
+    # How the motor drives are reached (afc_embedded/drives): this project's DBC by default.
+    drive: DriveConfig = field(default_factory=DriveConfig)
 
     def validate(self, where: str = "config") -> ControllerConfig:
         if self.controller not in CONTROLLERS:
@@ -113,6 +116,7 @@ class ControllerConfig:
                     raise ConfigError(
                         f"{where}: {section}.{k}: expected a finite number, got {v!r}"
                     )
+        self.drive.validate(where)
         # The law's own parameter checks (unknown keys, signs) run now, before any bus opens.
         from afc_embedded.control.cascade import build_cascade
 
@@ -165,6 +169,8 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             top[key] = _section(where, RateConfig, value, key)
         elif key == "safety":
             top[key] = _section(where, SafetyConfig, value, key)
+        elif key == "drive":
+            top[key] = drive_from_table(where, value)
         elif key in ("antifragile", "inner_pid"):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
@@ -175,7 +181,7 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             raise ConfigError(
                 f"{where}: unknown key {key!r}; expected controller, trajectory, "
                 "trajectory_scale, waypoints_file, [geometry], [rates], [safety], "
-                "[antifragile], [inner_pid]"
+                "[antifragile], [inner_pid], [drive]"
             )
     try:
         out = replace(cfg, **top)

@@ -21,6 +21,8 @@ from afc_embedded.config import ControllerConfig
 from afc_embedded.control.cascade import CascadeState, TrackingCascade, build_cascade
 from afc_embedded.control.kinematics import tracking_errors
 from afc_embedded.control.types import Measured, Pose, ReferenceSample, WheelSpeeds
+from afc_embedded.drives.afc import AfcDrive
+from afc_embedded.drives.base import DriveAdapter, DriveCommandTick, WheelSample
 from afc_embedded.estimation.odometry import (
     OdometryParams,
     OdometryState,
@@ -76,8 +78,12 @@ class ControllerNode:
         clock: Clock,
         trajectory_for: Callable[[int], Trajectory],
         initial_pose: Pose | None = None,
+        drive: DriveAdapter | None = None,
     ) -> None:
         self.bus = bus
+        # The motor drives' interface (afc_embedded/drives): this project's DBC by default.
+        self.drive_if: DriveAdapter = drive if drive is not None else AfcDrive(codec)
+        self._drive_started = False
         self.codec = codec
         self._foreign = codec.foreign_ids(CONSUMED)
         self.cfg = config
@@ -100,8 +106,7 @@ class ControllerNode:
         self.cascade: TrackingCascade = build_cascade(config)
         self.cascade_state: CascadeState = self.cascade.initial_state()
         self._dt_s = r.control_period_s
-        self._enc_cycle_s = codec.cycle_time_s("WheelEncoders")
-        self._last_enc_counter: int | None = None
+        self._enc_cycle_s = self.drive_if.feedback_period_s
         self._arm_ns = 0
         self._trip = StopReason.NONE
         self._stop_targets = WheelSpeeds(0.0, 0.0)
@@ -147,13 +152,14 @@ class ControllerNode:
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
         self._check_overrun()
+        self._check_drive(now_ns)
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
         self._trip = StopReason.NONE
         if self.lifecycle.state is not prev.state:
             self._on_transition(prev, now_ns)
         mode, volts = self._command(now_ns)
-        self._send_motor(mode, volts)
+        self._send_motor(mode, volts, now_ns)
 
     def _drain(self, now_ns: int) -> None:
         fresh: set[str] = set()
@@ -168,35 +174,39 @@ class ControllerNode:
                     self.codec.check_no_data(name)
 
     def _drain_frames(self, now_ns: int, fresh: set[str]) -> None:
-        got = drain(self.bus, self.codec, self._foreign, self.counters, self.frame_tap)
+        drv = self.drive_if
+        got = drain(
+            self.bus,
+            self.codec,
+            self._foreign,
+            self.counters,
+            self.frame_tap,
+            lambda m: drv.intercept(m, now_ns),
+        )
         for d in got.accepted:
             assert d.name is not None  # drain returns accepted frames only
             fresh.add(d.name)
-            if d.name == "WheelEncoders":
-                self._on_encoders(d.signals, now_ns)
+            if drv.on_decoded(d.name, d.signals, now_ns):
+                pass  # the drive's feedback (WheelEncoders on this project's DBC)
             elif d.name == "ImuYawRate":
                 self.gyro.put(d.signals, now_ns)
             elif d.name == "DriveCommand":
                 self._on_drive(d.signals, now_ns)
             elif d.name == "PlantStatus":
                 self.plant_status.put(d.signals, now_ns)
+        for sample in drv.take_samples():
+            self._on_encoders(sample, now_ns)
         if got.error is not None:
             self._bus_error(f"receive failed: {got.error}")
         elif got.full:
             self.counters.rx_backlog += 1
 
-    def _on_encoders(self, sig: dict[str, float], now_ns: int) -> None:
+    def _on_encoders(self, sample: WheelSample, now_ns: int) -> None:
         if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:
             # After a stale period (a restarted plant counts from 0 again) the first sample
             # is a new reference, not a displacement: keep the pose, drop the old counts.
             self.odometry = OdometryState(self.odometry.pose)
-            self._last_enc_counter = None
-        counter = int(sig["E2E_Counter"])
-        # The sample interval comes from the sender's counter, not our receive time: receive
-        # jitter across processes must not become speed noise.
-        steps = 1 if self._last_enc_counter is None else (counter - self._last_enc_counter) % 16
-        self._last_enc_counter = counter
-        counts = (int(sig["LeftCount"]), int(sig["RightCount"]))
+        counts, steps = sample.counts, sample.steps
         self.odometry = update_odometry(
             self._odo_params, self.odometry, counts, max(steps, 1) * self._enc_cycle_s
         )
@@ -204,7 +214,7 @@ class ControllerNode:
         if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:
             self.counters.plausibility += 1
             self._trip = StopReason.PLAUSIBILITY
-        self.encoders.put(sig, now_ns)
+        self.encoders.put({"LeftCount": counts[0], "RightCount": counts[1]}, now_ns)
 
     def _on_drive(self, sig: dict[str, float], now_ns: int) -> None:
         # Debounce the arming input: a run/release value counts only after ARM_DEBOUNCE
@@ -234,6 +244,12 @@ class ControllerNode:
             self._consecutive_overruns = 0
         if self._consecutive_overruns >= self.cfg.safety.overrun_budget:
             self._trip = StopReason.OVERRUN
+
+    def _check_drive(self, now_ns: int) -> None:
+        # The drive's own health (heartbeat, fault, enable state): a trip for this tick.
+        reason = self.drive_if.fault(now_ns, self.lifecycle.state)
+        if reason is not StopReason.NONE and self._trip is StopReason.NONE:
+            self._trip = reason
 
     def _lifecycle_inputs(self, now_ns: int) -> LifecycleInputs:
         enc_ok = self.encoders.fresh(now_ns)
@@ -362,8 +378,12 @@ class ControllerNode:
             return MODE_BRAKE, (0.0, 0.0)
         return MODE_VOLTAGE, volts
 
-    def _send_motor(self, mode: int, volts: tuple[float, float]) -> None:
+    def _send_motor(self, mode: int, volts: tuple[float, float], now_ns: int = 0) -> None:
         lim = 24.0
+        if self.drive_if.velocity_setpoints and mode != MODE_BRAKE:
+            # The drive closes its own speed loop: it gets the wheel-speed targets.
+            t = self.cascade_state.targets
+            volts, lim = (t.left_radps, t.right_radps), self.cfg.safety.max_wheel_speed_radps
         # Last line of defence: clamping a NaN with min/max would yield a full-scale
         # set-point, so anything non-finite becomes a brake command here.
         if mode == MODE_BRAKE or not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
@@ -373,7 +393,9 @@ class ControllerNode:
         self.last_volts = (left, right)
         if left != 0.0 or right != 0.0:
             self.counters.nonzero_commands += 1
-        self._send("MotorCommand", {"Mode": mode, "LeftSetpoint": left, "RightSetpoint": right})
+        self._send_drive(
+            DriveCommandTick(self.lifecycle.state, mode == MODE_BRAKE, left, right, now_ns)
+        )
         ref = self.last_reference
         if self.lifecycle.state is NodeState.RUNNING and ref is not None:
             self._send(
@@ -386,6 +408,20 @@ class ControllerNode:
                 },
             )
 
+    def _send_drive(self, tick: DriveCommandTick | None) -> None:
+        """The drive's frames for this tick (None: the shutdown frames)."""
+        drv = self.drive_if
+        try:
+            msgs = drv.start() if not self._drive_started else []
+            self._drive_started = True
+            msgs += drv.commands(tick) if tick is not None else drv.shutdown()
+        except ValueError as e:  # strict encode: a value we cannot represent is not sent
+            log.error("not sending the %s drive command: %s", drv.kind, e)
+            self._trip = StopReason.NOT_FINITE
+            return
+        for msg in msgs:
+            self._send_msg(drv.kind, msg)
+
     def _send(self, name: str, values: dict[str, float | int]) -> None:
         try:
             msg = self.codec.encode(name, values)
@@ -393,6 +429,9 @@ class ControllerNode:
             log.error("not sending %s: %s", name, e)
             self._trip = StopReason.NOT_FINITE
             return
+        self._send_msg(name, msg)
+
+    def _send_msg(self, name: str, msg: can.Message) -> None:
         try:
             self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as e:
@@ -462,9 +501,7 @@ class ControllerNode:
     def shutdown(self, frames: int = 3) -> None:
         """Send brake commands before the process goes away (Ctrl-C, end of run)."""
         for _ in range(frames):
-            self._send(
-                "MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0, "RightSetpoint": 0.0}
-            )
+            self._send_drive(None)
 
 
 def _toward_zero(x: float, step: float) -> float:

@@ -34,6 +34,8 @@ class StopReason(IntEnum):
     PLAUSIBILITY = 8
     TRAJECTORY_DONE = 9
     PLANT_FAULT = 10
+    # A motor drive stopped answering (its heartbeat is older than drive.heartbeat_timeout_s).
+    DRIVE_LOST = 11
 
 
 # Reasons that mean "the chair's own data or hardware is wrong" rather than "stop asked".

@@ -33,6 +33,7 @@ def drain(
     foreign: Collection[int],
     counters: RxCounters,
     tap: Callable[[can.Message], None] | None = None,
+    intercept: Callable[[can.Message], bool] | None = None,
 ) -> Drained:
     """Read what is queued now; return the accepted frames in arrival order.
 
@@ -40,6 +41,7 @@ def drain(
     messages, and a node's own that udp_multicast echoes back, never touch this node's E2E
     receiver state: kernel filters exist only on SocketCAN, and python-can's software
     filter would end a ``recv(timeout=0.0)`` read at the first non-matching frame.
+    ``intercept`` (a drive adapter's own protocol) sees each frame first; True consumes it.
     """
     out = Drained()
     for _ in range(MAX_FRAMES_PER_TICK):
@@ -53,6 +55,8 @@ def drain(
         counters.frames_received += 1
         if tap is not None:
             tap(msg)
+        if intercept is not None and intercept(msg):
+            continue
         if msg.arbitration_id in foreign and not msg.is_error_frame:
             counters.frames_foreign += 1
             continue

@@ -55,7 +55,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("ControllerStatus", "StopReason"): {
         0: "NONE", 1: "STOP_REQUEST", 2: "DRIVE_COMMAND_LOST", 3: "ENCODER_STALE",
         4: "GYRO_STALE", 5: "NOT_FINITE", 6: "BUS_ERROR", 7: "OVERRUN", 8: "PLAUSIBILITY",
-        9: "TRAJECTORY_DONE", 10: "PLANT_FAULT"},
+        9: "TRAJECTORY_DONE", 10: "PLANT_FAULT", 11: "DRIVE_LOST"},
     ("FaultDiagnosis", "Hypothesis"): {
         0: "NOMINAL", 1: "FLAT_LEFT", 2: "FLAT_RIGHT", 3: "BUMP_LEFT", 4: "BUMP_RIGHT",
         5: "SLIP", 15: "UNAVAILABLE"},

@@ -1,0 +1,120 @@
+"""The drive interface every adapter implements (a ros2_control-style hardware interface).
+
+Per control tick the node (1) offers every received frame to :meth:`DriveAdapter.intercept`
+(the drive's own protocol) and every accepted DBC frame to :meth:`DriveAdapter.on_decoded`,
+(2) takes the wheel feedback samples the adapter assembled (:meth:`take_samples`), (3) asks
+:meth:`fault` whether the drives are healthy, and (4) sends the frames :meth:`commands`
+returns for this tick's wheel command. The node's lifecycle decides; the adapter only obeys:
+drives are enabled only while the node is RUNNING and disabled again on every stop.
+
+Units at this interface: wheel set-points are volts (``velocity_setpoints`` False, the drive
+is a voltage amplifier) or wheel speeds in rad/s (True, the drive closes its own speed loop);
+feedback is cumulative wheel counts in the controller's ``geometry.encoder_counts_per_rev``,
+modulo 2**24, the same as ``WheelEncoders`` carries.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import can
+
+from afc_embedded.runtime.lifecycle import NodeState, StopReason
+
+COUNT_MODULUS = 1 << 24
+
+
+@dataclass(frozen=True, slots=True)
+class WheelSample:
+    """One feedback sample: cumulative wheel counts and the feedback periods since the last."""
+
+    counts: tuple[int, int]
+    steps: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class DriveCommandTick:
+    """The node's decision for this tick, as the adapter sees it."""
+
+    state: NodeState
+    brake: bool
+    left: float  # V or rad/s, see DriveAdapter.velocity_setpoints
+    right: float
+    now_ns: int
+
+
+@dataclass
+class DriveHealth:
+    """What ``--check`` and the logs show about one drive."""
+
+    name: str
+    node_id: int
+    alive: bool
+    enabled: bool
+    state: str
+    error: int
+
+
+class DriveAdapter(ABC):
+    kind: str = "?"
+    velocity_setpoints: bool = False
+    # This project's DBC messages the adapter consumes (besides the drive's own protocol).
+    consumed: tuple[str, ...] = ()
+    # Nominal period of the feedback stream (s): the odometry's sample interval unit.
+    feedback_period_s: float = 0.010
+
+    def intercept(self, msg: can.Message, now_ns: int) -> bool:  # noqa: ARG002
+        """Frames of the drive's own protocol; True when the frame was the drive's."""
+        return False
+
+    def on_decoded(self, name: str, signals: dict[str, float], now_ns: int) -> bool:  # noqa: ARG002
+        """An accepted frame of this project's DBC; True when the adapter used it."""
+        return False
+
+    @abstractmethod
+    def take_samples(self) -> list[WheelSample]:
+        """Feedback samples assembled since the last call, oldest first."""
+
+    @abstractmethod
+    def commands(self, tick: DriveCommandTick) -> list[can.Message]:
+        """The frames to send for this tick's wheel command (set-points, state requests)."""
+
+    def fault(self, now_ns: int, state: NodeState) -> StopReason:  # noqa: ARG002
+        """NONE while the drives are healthy; otherwise why the node must stop."""
+        return StopReason.NONE
+
+    def start(self) -> list[can.Message]:
+        """Frames sent once at node start: the drives to a known, not enabled state."""
+        return []
+
+    def shutdown(self) -> list[can.Message]:
+        """Frames sent when the node exits: zero set-points and drives disabled."""
+        return []
+
+    def receive_ids(self) -> list[int]:
+        """Standard frame ids the adapter listens to (SocketCAN kernel filters)."""
+        return []
+
+    def health(self, now_ns: int) -> list[DriveHealth]:  # noqa: ARG002
+        return []
+
+
+def wheel_counts(motor_revs: float, direction: int, gear_ratio: float, counts_per_rev: int) -> int:
+    """Motor-side revolutions -> cumulative wheel counts (wrapping like WheelEncoders)."""
+    wheel_revs = direction * motor_revs / gear_ratio
+    return round(wheel_revs * counts_per_rev) % COUNT_MODULUS
+
+
+def motor_revs_per_s(wheel_radps: float, direction: int, gear_ratio: float) -> float:
+    """Wheel speed (rad/s) -> motor-side revolutions per second."""
+    return direction * wheel_radps * gear_ratio / (2.0 * math.pi)
+
+
+def steps_between(prev_ns: int | None, now_ns: int, period_s: float) -> int:
+    """Feedback periods between two receive times, rounded (receive jitter under half a
+    period does not become speed noise)."""
+    if prev_ns is None:
+        return 1
+    return max(1, round((now_ns - prev_ns) / (period_s * 1e9)))
