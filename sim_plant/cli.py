@@ -16,6 +16,7 @@ from afc_embedded.cli.common import (
     positive_float,
     setup_logging,
 )
+from afc_embedded.cli.drive_args import add_drive_arguments
 from afc_embedded.control.types import Pose
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
@@ -23,7 +24,8 @@ from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, op
 from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.scheduler import Executor
 from sim_plant import model
-from sim_plant.node import CONSUMED, PlantNode
+from sim_plant.drives import build_plant
+from sim_plant.node import CONSUMED
 from sim_plant.scenario import builtin_names, load_scenario
 
 PROG = "afc-sim-plant"
@@ -39,12 +41,15 @@ def build_parser() -> argparse.ArgumentParser:
         "and SimTruth at their DBC cycle times.",
         epilog="examples:\n  afc-sim-plant --bus vcan0\n"
         "  afc-sim-plant --bus vcan0 --scenario flat-left --seed 2\n"
-        "  afc-sim-plant -i udp_multicast -c 239.74.163.2 --scenario cascade\n\n"
+        "  afc-sim-plant -i udp_multicast -c 239.74.163.2 --scenario cascade\n"
+        "  afc-sim-plant --bus vcan0 --drive odrive --node-ids 3,4   two ODrive axes\n"
+        "  afc-sim-plant --bus vcan0 --drive cia402 --node-ids 1,2   two CiA 402 drives\n\n"
         f"built-in scenarios: {', '.join(builtin_names())}\n"
         "Fault onsets count from the first drive command (the start of motion).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_bus_arguments(p)
+    add_drive_arguments(p)
     p.add_argument(
         "--scenario",
         default="fault-free",
@@ -61,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_float,
         default=0.05,
         metavar="S",
-        help="brake when no valid MotorCommand for S seconds (default 0.05)",
+        help="brake when no valid MotorCommand for S seconds (default 0.05); with --drive "
+        "odrive the axis watchdog timeout, with --drive cia402 the heartbeat consumer time",
     )
     p.add_argument(
         "--substep",
@@ -123,11 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopFlag()
     stop.install()
     try:
-        bus = open_bus(kw, codec.receive_filters(CONSUMED))
+        # A simulated third-party drive reads its own protocol's ids: no kernel filter then.
+        afc = (args.drive or "afc") == "afc"
+        bus = open_bus(kw, codec.receive_filters(CONSUMED) if afc else None)
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
     clock = MonotonicClock()
-    node = PlantNode(
+    node = build_plant(
+        args.drive or "afc",
         bus,
         codec,
         params,
@@ -135,10 +144,18 @@ def main(argv: list[str] | None = None) -> int:
         seed=seed,
         initial_pose=start,
         command_timeout_s=args.command_timeout,
+        node_ids=args.node_ids,
     )
     if frame_log:
         node.frame_tap = frame_log.tap()
-    log.info("%s on %s: scenario %s, seed %d", PROG, describe(kw), args.scenario, seed)
+    log.info(
+        "%s on %s: %s drive, scenario %s, seed %d",
+        PROG,
+        describe(kw),
+        args.drive or "afc",
+        args.scenario,
+        seed,
+    )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)

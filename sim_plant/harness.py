@@ -17,6 +17,7 @@ from typing import Any
 import can
 
 from afc_embedded.config import ControllerConfig
+from afc_embedded.drives.factory import build_drive
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import Clock, MonotonicClock, SimulatedClock
 from afc_embedded.runtime.controller_node import ControllerNode
@@ -26,6 +27,7 @@ from afc_embedded.runtime.scorer import TruthScorer
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
+from sim_plant.drives import build_plant
 from sim_plant.node import PlantNode
 from sim_plant.scenario import load_scenario
 
@@ -69,19 +71,27 @@ class ClosedLoop:
             can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for _ in range(4)
         ]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
-        self.plant = PlantNode(
+        drive = opts.controller.drive
+        self.plant: PlantNode = build_plant(
+            drive.kind,
             self.buses[0],
             codecs[0],
             opts.plant_params,
             scenario.fault_set(opts.plant_params),
             seed=seed,
             initial_pose=self.trajectory.start_pose,
+            node_ids=drive.node_ids,
         )
         self.supervisor = SupervisorNode(
             self.buses[1], codecs[1], SupervisorScript(arm_at_s=opts.arm_at_s)
         )
         self.controller = ControllerNode(
-            self.buses[2], codecs[2], opts.controller, self.clock, provider
+            self.buses[2],
+            codecs[2],
+            opts.controller,
+            self.clock,
+            provider,
+            drive=build_drive(opts.controller, codecs[2]),
         )
         self.scorer = TruthScorer(self.buses[3], codecs[3])
         # Order matters in lock-step at equal deadlines: the plant publishes, the supervisor
@@ -142,6 +152,7 @@ class ClosedLoop:
             "overruns": c.scheduler.overruns(),
             "samples_scored": len(self.scorer.log.errors),
             "controller": self.opts.controller.controller,
+            "drive": self.opts.controller.drive.kind,
             "trajectory": self.opts.controller.trajectory,
             "trajectory_duration_s": self.trajectory.duration_s,
             "scenario": self.opts.scenario,

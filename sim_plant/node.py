@@ -259,6 +259,10 @@ class PlantNode:
         except ValueError as e:
             log.error("plant: not sending %s: %s", name, e)
             return
+        self._emit_msg(now_ns, name, msg)
+
+    def _emit_msg(self, now_ns: int, name: str, msg: can.Message) -> None:
+        """Send an encoded frame through the scenario's bus faults for message ``name``."""
         action = self.faults.frame_action(self.t_s, name)
         if action.drop:
             self.counters.frames_dropped += 1

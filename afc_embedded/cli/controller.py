@@ -18,7 +18,9 @@ from afc_embedded.cli.common import (
     positive_float,
     setup_logging,
 )
+from afc_embedded.cli.drive_args import add_drive_arguments, apply_drive_arguments
 from afc_embedded.config import CONTROLLERS, ControllerConfig, RateConfig, load_config
+from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
@@ -36,6 +38,8 @@ examples:
   afc-controller --bus vcan0                         SocketCAN vcan0, ANTIFRAGILE, ARTEMIC circuit
   afc-controller -i pcan -c PCAN_USBBUS1 -b 500000   a PEAK USB adapter at 500 kbit/s
   afc-controller --bus can0 --config chair.toml --log run.asc --duration 90
+  afc-controller --bus can0 --drive odrive --node-ids 3,4   ODrive axes over CANSimple
+  afc-controller --bus can0 --drive cia402 --node-ids 1,2   CANopen CiA 402 drives
 
 The node sends brake commands until a SUPERVISOR (joystick/HMI module, or afc-supervisor)
 streams DriveCommand with the run request first inactive, then active. It stops (latched)
@@ -54,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_bus_arguments(p)
+    add_drive_arguments(p)
     g = p.add_argument_group("control")
     g.add_argument(
         "--controller",
@@ -131,7 +136,8 @@ def config_from_args(args: argparse.Namespace) -> ControllerConfig:
             outer_period_s=1.0 / args.outer_rate if args.outer_rate else rates.outer_period_s,
         )
         changes["rates"] = rates
-    return replace(cfg, **changes).validate("command line") if changes else cfg.validate()  # type: ignore[arg-type]
+    cfg = replace(cfg, **changes).validate("command line") if changes else cfg.validate()  # type: ignore[arg-type]
+    return apply_drive_arguments(cfg, args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             args.dbc, max_delta_counter=cfg.safety.e2e_max_delta_counter
         )
         provider = TrajectoryProvider(cfg)
+        drive = build_drive(cfg, codec)
         kw = bus_kwargs(args)
         frame_log = FrameLog(args.log) if args.log else None
     except (AfcError, ValueError, OSError) as e:
@@ -151,17 +158,18 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopFlag()
     stop.install()
     try:
-        bus = open_bus(kw, codec.receive_filters(CONSUMED))
+        bus = open_bus(kw, codec.receive_filters(CONSUMED) + drive_filters(drive))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
     clock = MonotonicClock()
-    node = ControllerNode(bus, codec, cfg, clock, provider)
+    node = ControllerNode(bus, codec, cfg, clock, provider, drive=drive)
     if frame_log:
         node.frame_tap = frame_log.tap()
     log.info(
-        "%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer",
+        "%s on %s: %s drive, %s, %s, %.0f Hz control / %.0f Hz outer",
         PROG,
         describe(kw),
+        drive.kind,
         cfg.controller,
         cfg.trajectory,
         1 / cfg.rates.control_period_s,

@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from afc_embedded import __version__
 from afc_embedded.cli.common import OneLineParser, fail, positive_float, setup_logging
+from afc_embedded.cli.drive_args import add_drive_arguments, apply_drive_arguments
 from afc_embedded.config import CONTROLLERS, ControllerConfig, load_config
 from afc_embedded.errors import AfcError
 
@@ -30,6 +31,8 @@ examples:
   afc-demo                                  fault-free ARTEMIC circuit, lock-step, afc-demo.png
   afc-demo --scenario flat-left --json out.json
   afc-demo --realtime                       the same, paced by the wall clock (about 70 s)
+  afc-demo --drive odrive                   the chair behind two simulated ODrive axes
+  afc-demo --drive cia402                   the chair behind two simulated CiA 402 drives
   afc-demo --scenario my-faults.toml --seed 3 --plot run.png
 
 The report's RMSE figures compare the reference with the plant's ground truth (SimTruth),
@@ -86,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plot", action="store_true", help="do not write a plot")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
+    add_drive_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print only the report")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return p
@@ -94,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
 def format_report(r: dict[str, Any]) -> str:
     lines = [
         f"afc-demo: {r['controller']} on {r['trajectory']}, scenario {r['scenario']}, "
+        f"{r.get('drive', 'afc')} drive, "
         f"{r['mode']}, {r['duration_s']:.1f} s simulated in {r['wall_time_s']:.1f} s",
         f"  RMSE vs ground truth: x_e {r['rmse_x_e_m']:.4f} m   y_e {r['rmse_y_e_m']:.4f} m   "
         f"phi_e {r['rmse_phi_e_rad']:.4f} rad",
@@ -123,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             waypoints_file=args.waypoints,
             trajectory_scale=args.scale,
         ).validate("command line")
+        cfg = apply_drive_arguments(cfg, args)
         loop = ClosedLoop(
             LoopOptions(
                 controller=cfg,

@@ -65,11 +65,11 @@ class DriveAdapter(ABC):
     # Nominal period of the feedback stream (s): the odometry's sample interval unit.
     feedback_period_s: float = 0.010
 
-    def intercept(self, msg: can.Message, now_ns: int) -> bool:  # noqa: ARG002
+    def intercept(self, msg: can.Message, now_ns: int) -> bool:
         """Frames of the drive's own protocol; True when the frame was the drive's."""
         return False
 
-    def on_decoded(self, name: str, signals: dict[str, float], now_ns: int) -> bool:  # noqa: ARG002
+    def on_decoded(self, name: str, signals: dict[str, float], now_ns: int) -> bool:
         """An accepted frame of this project's DBC; True when the adapter used it."""
         return False
 
@@ -81,7 +81,7 @@ class DriveAdapter(ABC):
     def commands(self, tick: DriveCommandTick) -> list[can.Message]:
         """The frames to send for this tick's wheel command (set-points, state requests)."""
 
-    def fault(self, now_ns: int, state: NodeState) -> StopReason:  # noqa: ARG002
+    def fault(self, now_ns: int, state: NodeState) -> StopReason:
         """NONE while the drives are healthy; otherwise why the node must stop."""
         return StopReason.NONE
 
@@ -97,7 +97,7 @@ class DriveAdapter(ABC):
         """Standard frame ids the adapter listens to (SocketCAN kernel filters)."""
         return []
 
-    def health(self, now_ns: int) -> list[DriveHealth]:  # noqa: ARG002
+    def health(self, now_ns: int) -> list[DriveHealth]:
         return []
 
 

@@ -74,6 +74,8 @@ class CanSimpleCodec:
             db = cantools.database.load_string(text, database_format="dbc", strict=True)
         except Exception as e:  # cantools raises several types for a bad file
             raise DbcError(where, f"not a valid DBC: {e}") from None
+        if not isinstance(db, Database):
+            raise DbcError(where, "not a CAN database")
         return cls(db, where)
 
     def command_id(self, name: str) -> int:
@@ -122,7 +124,9 @@ class CanSimpleCodec:
             sig = m.decode(bytes(msg.data[: m.length]), decode_choices=False) if m.signals else {}
         except Exception:
             return None
-        values = {k: float(v) for k, v in sig.items()}  # type: ignore[arg-type]
+        if not isinstance(sig, dict):
+            return None
+        values = {k: float(v) for k, v in sig.items()}
         if not all(math.isfinite(v) for v in values.values()):
             return None
         return SimpleFrame(msg.arbitration_id >> NODE_SHIFT, m.name, values)

@@ -46,17 +46,17 @@ class DriveConfig:
             )
         ids = self.node_ids
         if ids is not None:
-            hi = 63 if self.kind == "odrive" else 127
+            top = 63 if self.kind == "odrive" else 127
             ok = (
                 isinstance(ids, (tuple, list))
                 and len(ids) == 2
                 and all(isinstance(i, int) and not isinstance(i, bool) for i in ids)
-                and all(1 <= i <= hi for i in ids)
+                and all(1 <= i <= top for i in ids)
                 and ids[0] != ids[1]
             )
             if not ok:
                 raise ConfigError(
-                    f"{where}: drive.node_ids: expected two different integers in 1..{hi} "
+                    f"{where}: drive.node_ids: expected two different integers in 1..{top} "
                     f"(left, right), got {ids!r}"
                 )
         d = self.direction

@@ -163,9 +163,9 @@ class OdriveDrive(DriveAdapter):
         for a in self.axes:
             if a.axis_error:
                 return StopReason.PLANT_FAULT
-        if self._armed_ns is not None and now_ns - self._armed_ns >= self._enable_timeout_ns:
-            if any(a.axis_state != AXIS_CLOSED_LOOP for a in self.axes):
-                return StopReason.PLANT_FAULT
+        late = self._armed_ns is not None and now_ns - self._armed_ns >= self._enable_timeout_ns
+        if late and any(a.axis_state != AXIS_CLOSED_LOOP for a in self.axes):
+            return StopReason.PLANT_FAULT
         return StopReason.NONE
 
     def health(self, now_ns: int) -> list[DriveHealth]:
