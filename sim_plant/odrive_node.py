@@ -37,6 +37,7 @@ from afc_embedded.drives.cansimple import (
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.receive import drain
 from sim_plant import model
+from sim_plant.drive_loop import speed_loop_volts
 from sim_plant.faults import FaultSet
 from sim_plant.node import STATE_BRAKED, STATE_FAULT, STATE_OK, PlantNode
 
@@ -136,8 +137,6 @@ class OdrivePlantNode(PlantNode):
     def _driver(self, now_ns: int) -> tuple[float, float]:
         out = []
         omegas = (self.state.omega_left_radps, self.state.omega_right_radps)
-        nk = self.params.gear_ratio * self.params.motor_constant_Nm_per_A
-        vmax = self.params.supply_voltage_V
         for a, omega in zip(self.axes, omegas, strict=True):
             starved = a.fed_ns is None or now_ns - a.fed_ns >= self.timeout_ns
             if a.state == AXIS_CLOSED_LOOP and starved:
@@ -151,11 +150,10 @@ class OdrivePlantNode(PlantNode):
                 out.append(0.0)
                 continue
             target = a.direction * a.input_vel_revps * 2.0 * math.pi / self.params.gear_ratio
-            e = target - omega
-            u = nk * target + self._kp * e + a.integral_V
-            if abs(u) < vmax:  # conditional integration: no wind-up in saturation
-                a.integral_V += self._ki * e * self._dt_s
-            out.append(max(-vmax, min(vmax, u)))
+            u, a.integral_V = speed_loop_volts(
+                self.params, target, omega, a.integral_V, self._kp, self._ki, self._dt_s
+            )
+            out.append(u)
         if any(a.error for a in self.axes):
             self.driver_state = STATE_FAULT
         elif all(a.state == AXIS_CLOSED_LOOP for a in self.axes):
