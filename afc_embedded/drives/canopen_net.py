@@ -30,7 +30,7 @@ class _Outbox:
     def __init__(self) -> None:
         self.msgs: list[can.Message] = []
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:  # noqa: ARG002
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.msgs.append(msg)
 
 

@@ -126,7 +126,7 @@ class CanSimpleCodec:
             return None
         if not isinstance(sig, dict):
             return None
-        values = {k: float(v) for k, v in sig.items()}
+        values = {k: float(v) for k, v in sig.items() if isinstance(v, (int, float))}
         if not all(math.isfinite(v) for v in values.values()):
             return None
         return SimpleFrame(msg.arbitration_id >> NODE_SHIFT, m.name, values)

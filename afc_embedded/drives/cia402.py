@@ -61,6 +61,13 @@ NMT_OPERATIONAL = 5
 NMT_REPEAT_NS = 100_000_000
 FAULT_RESET_BIT = 0x80
 OPERATION_ENABLED = "OPERATION ENABLED"
+# canopen's controlword codes, as ints here (canopen is treated as untyped).
+CW_ENABLE: int = State402.CW_OPERATION_ENABLED
+CW_SHUTDOWN: int = State402.CW_SHUTDOWN
+CW_SWITCH_ON: int = State402.CW_SWITCH_ON
+CW_QUICK_STOP: int = State402.CW_QUICK_STOP
+CW_DISABLE_VOLTAGE: int = State402.CW_DISABLE_VOLTAGE
+CW_FAULT_RESET: int = State402.CW_SWITCH_ON_DISABLED
 
 
 def state_of(statusword: int | None) -> str:
@@ -232,7 +239,7 @@ class Cia402Drive(DriveAdapter):
         self.me.nmt.state = "OPERATIONAL"
         for d in self.drives:
             d.node.nmt.state = "OPERATIONAL"  # NMT first, the power state machine after
-            self._rpdo(d, State402.CW_SHUTDOWN, 0)
+            self._rpdo(d, CW_SHUTDOWN, 0)
         return self.net.take()
 
     def _rpdo(self, d: _Drive, controlword: int, target_rpm: int) -> None:
@@ -246,16 +253,16 @@ class Cia402Drive(DriveAdapter):
         """The controlword that moves this drive one step toward OPERATION ENABLED."""
         s = d.state
         if s in (OPERATION_ENABLED, "SWITCHED ON"):
-            return State402.CW_OPERATION_ENABLED
+            return CW_ENABLE
         if s == "READY TO SWITCH ON":
-            return State402.CW_SWITCH_ON
+            return CW_SWITCH_ON
         if s == "SWITCH ON DISABLED":
-            return State402.CW_SHUTDOWN
+            return CW_SHUTDOWN
         if s == "FAULT":
             # Fault reset acts on the rising edge of bit 7: alternate 0 and 0x80.
-            return 0 if d.cw_last & FAULT_RESET_BIT else State402.CW_SWITCH_ON_DISABLED
+            return 0 if d.cw_last & FAULT_RESET_BIT else CW_FAULT_RESET
         # QUICK STOP ACTIVE (not straight back to enabled), NOT READY, unknown: disable voltage.
-        return State402.CW_DISABLE_VOLTAGE
+        return CW_DISABLE_VOLTAGE
 
     def commands(self, tick: DriveCommandTick) -> list[can.Message]:
         now = tick.now_ns
@@ -276,16 +283,16 @@ class Cia402Drive(DriveAdapter):
             if running and not tick.brake:
                 cw = self._enable_step(d)
             elif ramping and d.state == OPERATION_ENABLED:
-                cw = State402.CW_OPERATION_ENABLED
+                cw = CW_ENABLE
             elif tick.state is NodeState.FAULT:
-                cw = State402.CW_QUICK_STOP
+                cw = CW_QUICK_STOP
             else:
-                cw = State402.CW_SHUTDOWN
+                cw = CW_SHUTDOWN
             rpm = 0 if tick.brake else round(d.direction * w * self._rpm_per_radps)
             self._rpdo(d, cw, max(-(2**31), min(2**31 - 1, rpm)))
         return self.net.take()
 
     def shutdown(self) -> list[can.Message]:
         for d in self.drives:
-            self._rpdo(d, State402.CW_SHUTDOWN, 0)
+            self._rpdo(d, CW_SHUTDOWN, 0)
         return self.net.take()
