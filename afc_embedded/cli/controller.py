@@ -7,6 +7,9 @@ import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
+
+import can
 
 from afc_embedded import __version__
 from afc_embedded.cli.common import (
@@ -20,6 +23,7 @@ from afc_embedded.cli.common import (
 )
 from afc_embedded.cli.drive_args import add_drive_arguments, apply_drive_arguments
 from afc_embedded.config import CONTROLLERS, ControllerConfig, RateConfig, load_config
+from afc_embedded.drives.base import DriveAdapter
 from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
@@ -27,6 +31,7 @@ from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, op
 from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
 from afc_embedded.runtime.lifecycle import NodeState
+from afc_embedded.runtime.listen_only import ListenOnlyBus
 from afc_embedded.runtime.scheduler import Executor
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 
@@ -109,6 +114,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="log every frame sent and accepted (can.Logger "
         "format by extension: .asc, .blf, .log, .csv, .trc, ...)",
     )
+    r.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="listen-only: read, compute and log as usual, send nothing (a first look at a "
+        "real chair; --log then also shows the frames it would have sent)",
+    )
+    r.add_argument(
+        "--check",
+        type=positive_float,
+        nargs="?",
+        const=3.0,
+        default=None,
+        metavar="S",
+        help="listen-only bring-up report after S seconds (default 3): nodes answering, "
+        "stream rates against their cycle times, E2E and drive heartbeat state; exit 1 if "
+        "any item fails",
+    )
     r.add_argument("-v", "--verbose", action="count", default=1, help="more log output")
     r.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -161,10 +183,15 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, codec.receive_filters(CONSUMED) + drive_filters(drive))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
+    listen_only = args.dry_run or args.check is not None
+    if listen_only:
+        bus = cast(can.BusABC, ListenOnlyBus(bus))
     clock = MonotonicClock()
     node = ControllerNode(bus, codec, cfg, clock, provider, drive=drive)
     if frame_log:
         node.frame_tap = frame_log.tap()
+    if args.check is not None:
+        return _check(node, bus, codec, drive, clock, args.check, stop, frame_log)
     log.info(
         "%s on %s: %s drive, %s, %s, %.0f Hz control / %.0f Hz outer",
         PROG,
@@ -175,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         1 / cfg.rates.control_period_s,
         1 / cfg.rates.outer_period_s,
     )
+    if listen_only:
+        log.warning("dry run: listen-only, nothing is sent on %s", describe(kw))
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
@@ -192,6 +221,44 @@ def main(argv: list[str] | None = None) -> int:
         file=sys.stderr,
     )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME
+
+
+def _check(
+    node: ControllerNode,
+    bus: can.BusABC,
+    codec: WheelchairCodec,
+    drive: DriveAdapter,
+    clock: MonotonicClock,
+    duration_s: float,
+    stop: StopFlag,
+    frame_log: FrameLog | None,
+) -> int:
+    from afc_embedded.runtime.bringup import FrameCounter, report
+
+    counter = FrameCounter()
+    logger_tap = node.frame_tap
+
+    def tap(msg: can.Message) -> None:
+        counter(msg)
+        if logger_tap is not None:
+            logger_tap(msg)
+
+    node.frame_tap = tap
+    print(f"{PROG} --check: listening {duration_s:.1f} s, sending nothing", file=sys.stderr)
+    t0 = clock.now_ns()
+    try:
+        Executor(clock, [node.scheduler]).run(until_ns=t0 + int(duration_s * 1e9), should_stop=stop)
+    finally:
+        if frame_log:
+            frame_log.close()
+        bus.shutdown()
+    elapsed = (clock.now_ns() - t0) / 1e9
+    verdicts = report(codec, drive, counter, max(elapsed, 1e-3), clock.now_ns())
+    for v in verdicts:
+        print(v.line())
+    bad = sum(not v.ok for v in verdicts)
+    print(f"{PROG} --check: {'all items OK' if not bad else f'{bad} item(s) FAIL'}")
+    return 0 if not bad else EXIT_RUNTIME
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -100,6 +100,14 @@ class DriveAdapter(ABC):
     def health(self, now_ns: int) -> list[DriveHealth]:
         return []
 
+    def streams(self) -> dict[int, tuple[str, float]]:
+        """The drive protocol's cyclic streams to the controller: id -> (name, cycle s)."""
+        return {}
+
+    def silent_until_started(self) -> dict[int, str]:
+        """Streams that a listen-only controller cannot expect (id -> why)."""
+        return {}
+
 
 def wheel_counts(motor_revs: float, direction: int, gear_ratio: float, counts_per_rev: int) -> int:
     """Motor-side revolutions -> cumulative wheel counts (wrapping like WheelEncoders)."""

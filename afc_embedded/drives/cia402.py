@@ -102,7 +102,7 @@ class _Drive:
 
     @property
     def state(self) -> str:
-        return state_of(self.statusword)
+        return state_of(self.statusword) if self.statusword is not None else "NO STATUSWORD YET"
 
 
 class Cia402Drive(DriveAdapter):
@@ -160,6 +160,24 @@ class Cia402Drive(DriveAdapter):
         for d in self.drives:
             n = d.node.id
             out += [0x080 + n, 0x180 + n, 0x280 + n, 0x580 + n, 0x700 + n]
+        return out
+
+    def streams(self) -> dict[int, tuple[str, float]]:
+        out = {}
+        for d in self.drives:
+            n, t = d.node.id, d.node.tpdo
+            out[0x700 + n] = (f"heartbeat node {n}", float(d.node.sdo[0x1017].od.default) / 1000)
+            out[t[1].cob_id] = (f"TPDO1 node {n}", (t[1].event_timer or 10) / 1000.0)
+            out[t[2].cob_id] = (f"TPDO2 node {n}", (t[2].event_timer or 100) / 1000.0)
+        return out
+
+    def silent_until_started(self) -> dict[int, str]:
+        out = {}
+        for d in self.drives:
+            if d.nmt_state != NMT_OPERATIONAL:
+                why = f"node {d.node.id} is NMT {d.nmt_state}: no PDOs before NMT start"
+                out[d.node.tpdo[1].cob_id] = why
+                out[d.node.tpdo[2].cob_id] = why
         return out
 
     def intercept(self, msg: can.Message, now_ns: int) -> bool:

@@ -106,6 +106,16 @@ class OdriveDrive(DriveAdapter):
             for n in ("Heartbeat", "Get_Encoder_Estimates", "Get_Error")
         ]
 
+    def streams(self) -> dict[int, tuple[str, float]]:
+        out = {}
+        for a in self.axes:
+            for n in ("Heartbeat", "Get_Encoder_Estimates"):
+                out[self.codec.frame_id(n, a.node_id)] = (
+                    f"{n} node {a.node_id}",
+                    self.codec.cycle_time_s(n),
+                )
+        return out
+
     def intercept(self, msg: can.Message, now_ns: int) -> bool:
         if msg.is_extended_id or msg.is_error_frame:
             return False
