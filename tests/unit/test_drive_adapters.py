@@ -87,3 +87,22 @@ def test_odrive_commands_by_hand() -> None:
     # Non-finite never reaches the bus.
     with pytest.raises(ValueError):
         drv.commands(DriveCommandTick(NodeState.RUNNING, False, math.nan, 0.0, 0))
+
+
+def test_worst_case_frame_bits_by_hand() -> None:
+    from afc_embedded.drives.busload import frame_bits_worst
+
+    # 8 bytes: 47 + 64 = 111 bits, stuffable 34 + 64 = 98 bits -> floor(97 / 4) = 24: 135.
+    assert frame_bits_worst(8) == 135
+    # 1 byte (a heartbeat): 47 + 8 = 55, floor(41 / 4) = 10: 65.
+    assert frame_bits_worst(1) == 65
+    assert frame_bits_worst(0) == 55
+
+
+def test_bus_load_table_rows() -> None:
+    from afc_embedded.drives.busload import table
+
+    rows = [r for r in table().splitlines() if r.startswith("| ") and "%" in r]
+    assert [r.split("|")[1].strip() for r in rows] == ["afc", "odrive", "cia402"]
+    # afc at 500 kbit/s: 510 frames/s of 8 bytes = 68 850 bit/s = 13.8 %.
+    assert "| afc | 510 | 68,850 | 27.5 % | 13.8 % | 6.9 % |" in rows
