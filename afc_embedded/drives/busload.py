@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 BITRATES = (250_000, 500_000, 1_000_000)
 
@@ -75,8 +76,8 @@ def drive_frames(kind: str) -> list[Load]:
         node.tpdo.read(from_od=True)
         node.rpdo.read(from_od=True)
 
-        def dlc(m: canopen.pdo.PdoMap) -> int:
-            return sum(v.length for v in m) // 8
+        def dlc(m: Any) -> int:
+            return int(sum(v.length for v in m)) // 8
 
         hb_ms = float(node.object_dictionary[0x1017].default)
         return [
@@ -108,12 +109,14 @@ def table() -> str:
         loads = " | ".join(f"{100 * bps / br:.1f} %" for br in BITRATES)
         lines.append(f"| {kind} | {fps:.0f} | {bps:,.0f} | {loads} |")
     lines.append("")
-    lines.append("Frames counted (all modes): " + ", ".join(
-        f"{f.name} {f.dlc} B / {f.period_s * 1e3:.0f} ms" for f in common))  # fmt: skip
+    lines.append("Frames counted (all modes): " + _describe(common))
     for kind in ("afc", "odrive", "cia402"):
-        lines.append(f"{kind}: " + ", ".join(
-            f"{f.name} {f.dlc} B / {f.period_s * 1e3:.0f} ms" for f in drive_frames(kind)))  # fmt: skip
+        lines.append(f"{kind}: " + _describe(drive_frames(kind)))
     return "\n".join(lines)
+
+
+def _describe(frames: list[Load]) -> str:
+    return ", ".join(f"{f.name} {f.dlc} B / {f.period_s * 1e3:.0f} ms" for f in frames)
 
 
 def main() -> int:

@@ -30,6 +30,7 @@ from afc_embedded.estimation.odometry import (
 )
 from afc_embedded.planning import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.bus_health import BusHealth
 from afc_embedded.runtime.clock import Clock
 from afc_embedded.runtime.lifecycle import (
     Lifecycle,
@@ -84,6 +85,8 @@ class ControllerNode:
         # The motor drives' interface (afc_embedded/drives): this project's DBC by default.
         self.drive_if: DriveAdapter = drive if drive is not None else AfcDrive(codec)
         self._drive_started = False
+        # Error frames, bus-off / error-passive, ENOBUFS (runtime/bus_health.py).
+        self.bus_health = BusHealth()
         self.codec = codec
         self._foreign = codec.foreign_ids(CONSUMED)
         self.cfg = config
@@ -181,7 +184,7 @@ class ControllerNode:
             self._foreign,
             self.counters,
             self.frame_tap,
-            lambda m: drv.intercept(m, now_ns),
+            lambda m: self._intercept(m, now_ns),
         )
         for d in got.accepted:
             assert d.name is not None  # drain returns accepted frames only
@@ -196,10 +199,19 @@ class ControllerNode:
                 self.plant_status.put(d.signals, now_ns)
         for sample in drv.take_samples():
             self._on_encoders(sample, now_ns)
+        bus_trip = self.bus_health.take_trip()
+        if bus_trip is not None:
+            self._bus_error(f"CAN controller {bus_trip}")
         if got.error is not None:
             self._bus_error(f"receive failed: {got.error}")
         elif got.full:
             self.counters.rx_backlog += 1
+
+    def _intercept(self, msg: can.Message, now_ns: int) -> bool:
+        if msg.is_error_frame:
+            self.bus_health.on_error_frame(msg)
+            return False  # the codec still classifies and counts it
+        return self.drive_if.intercept(msg, now_ns)
 
     def _on_encoders(self, sample: WheelSample, now_ns: int) -> None:
         if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:
@@ -436,8 +448,12 @@ class ControllerNode:
             self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as e:
             self.counters.send_errors += 1
-            self._bus_error(f"send {name} failed: {e}")
+            # A full TX queue (ENOBUFS) stops only when it persists; other failures at once.
+            command = name == self.drive_if.kind
+            if self.bus_health.send_failed(e, self.counters.ticks, command):
+                self._bus_error(f"send {name} failed: {e}")
             return
+        self.bus_health.send_ok(name == self.drive_if.kind)
         self.counters.frames_sent += 1
         if self.frame_tap is not None:
             msg.timestamp = time.time()
