@@ -131,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
         "stream rates against their cycle times, E2E and drive heartbeat state; exit 1 if "
         "any item fails",
     )
+    r.add_argument(
+        "--sensor-sync",
+        action="store_true",
+        help="phase the control tick to the wheel feedback stream (run about 0.5 ms after "
+        "each encoder frame arrives) instead of a free-running grid",
+    )
     r.add_argument("-v", "--verbose", action="count", default=1, help="more log output")
     r.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -190,6 +196,11 @@ def main(argv: list[str] | None = None) -> int:
     node = ControllerNode(bus, codec, cfg, clock, provider, drive=drive)
     if frame_log:
         node.frame_tap = frame_log.tap()
+    if args.sensor_sync:
+        from afc_embedded.runtime.phase_lock import PhaseLock, chain_taps
+
+        lock = PhaseLock(node.scheduler.task("control"), drive.feedback_ids(), clock.now_ns)
+        node.frame_tap = chain_taps(lock.tap, node.frame_tap)
     if args.check is not None:
         return _check(node, bus, codec, drive, clock, args.check, stop, frame_log)
     log.info(

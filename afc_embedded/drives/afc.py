@@ -36,6 +36,9 @@ class AfcDrive(DriveAdapter):
         self._samples.append(WheelSample(counts, max(steps, 1)))
         return True
 
+    def feedback_ids(self) -> list[int]:
+        return [self.codec.frame_id("WheelEncoders")]
+
     def take_samples(self) -> list[WheelSample]:
         out, self._samples = self._samples, []
         return out

@@ -104,6 +104,10 @@ class DriveAdapter(ABC):
         """The drive protocol's cyclic streams to the controller: id -> (name, cycle s)."""
         return {}
 
+    def feedback_ids(self) -> list[int]:
+        """Ids of the wheel feedback frames (what ``--sensor-sync`` phases the tick to)."""
+        return []
+
     def silent_until_started(self) -> dict[int, str]:
         """Streams that a listen-only controller cannot expect (id -> why)."""
         return {}

@@ -217,6 +217,9 @@ class Cia402Drive(DriveAdapter):
     def _on_tpdo2(self, i: int, m: Any) -> None:
         self.drives[i].velocity_rpm = int(m["Velocity actual value"].raw)
 
+    def feedback_ids(self) -> list[int]:
+        return [int(d.node.tpdo[1].cob_id) for d in self.drives]
+
     def take_samples(self) -> list[WheelSample]:
         out, self._samples = self._samples, []
         return out

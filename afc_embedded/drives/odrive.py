@@ -156,6 +156,9 @@ class OdriveDrive(DriveAdapter):
         left.new_estimate = right.new_estimate = False
         self._samples.append(WheelSample(counts, steps))
 
+    def feedback_ids(self) -> list[int]:
+        return [self.codec.frame_id("Get_Encoder_Estimates", a.node_id) for a in self.axes]
+
     def take_samples(self) -> list[WheelSample]:
         out, self._samples = self._samples, []
         return out
