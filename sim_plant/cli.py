@@ -122,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         faults = scenario.fault_set(params)
         start = parse_start(args.start)
         kw = bus_kwargs(args)
+        if args.node_ids is not None and (args.drive or "afc") == "afc":
+            raise AfcError("--node-ids: the afc drive has no node ids; use --drive odrive|cia402")
         frame_log = FrameLog(args.log) if args.log else None
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
