@@ -105,6 +105,11 @@ class Cia402PlantNode(PlantNode):
             drive = SimDrive(local, d, consumer_ns=consumer_ms * 1_000_000)
             self.drives.append(drive)
             local.rpdo[1].add_callback(lambda m, drive=drive: self._on_rpdo(drive, m))
+            local.add_write_callback(
+                lambda index, subindex, od, data, drive=drive: self._on_sdo_write(
+                    drive, index, subindex, data
+                )
+            )
             self.net.subscribe(0x700 + master, lambda *_a, drive=drive: self._on_master(drive))
         self._accel = float(self.drives[0].local.sdo[0x6083].raw) * RPM_TO_RADPS / params.gear_ratio
         self._qs_decel = (
@@ -116,6 +121,13 @@ class Cia402PlantNode(PlantNode):
         self._now_ns = 0
 
     # ----------------------------------------------------------------- CANopen in
+    def _on_sdo_write(self, d: SimDrive, index: int, subindex: int, data: bytes) -> None:
+        """A consumer time written by SDO (``--sdo-setup``) takes effect, as on a drive."""
+        if index == 0x1016 and subindex == 1 and len(data) >= 4:
+            ms = int.from_bytes(data[:2], "little")
+            if ms > 0:
+                d.consumer_ns = ms * 1_000_000
+
     def _on_master(self, d: SimDrive) -> None:
         d.master_hb_ns = self._now_ns
 

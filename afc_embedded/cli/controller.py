@@ -132,6 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
         "any item fails",
     )
     r.add_argument(
+        "--sdo-setup",
+        action="store_true",
+        help="with --drive cia402: write the drives' PDO mapping, mode (profile velocity) and "
+        "heartbeat producer/consumer by SDO before the loop starts (see docs/drives.md)",
+    )
+    r.add_argument(
         "--sensor-sync",
         action="store_true",
         help="phase the control tick to the wheel feedback stream (run about 0.5 ms after "
@@ -181,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         drive = build_drive(cfg, codec)
         kw = bus_kwargs(args)
         frame_log = FrameLog(args.log) if args.log else None
+        if args.sdo_setup and cfg.drive.kind != "cia402":
+            raise AfcError("--sdo-setup: only for --drive cia402")
+        if args.sdo_setup and (args.dry_run or args.check is not None):
+            raise AfcError("--sdo-setup writes to the drives: not with --dry-run or --check")
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
     stop = StopFlag()
@@ -189,6 +199,15 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, codec.receive_filters(CONSUMED) + drive_filters(drive))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
+    if args.sdo_setup:
+        from afc_embedded.drives.cia402_setup import configure_drives
+
+        try:
+            for line in configure_drives(bus, cfg.drive.resolved_node_ids()):
+                log.info("SDO setup: %s", line)
+        except AfcError as e:
+            bus.shutdown()
+            fail(PROG, str(e), EXIT_RUNTIME)
     listen_only = args.dry_run or args.check is not None
     if listen_only:
         bus = cast(can.BusABC, ListenOnlyBus(bus))
