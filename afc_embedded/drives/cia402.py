@@ -25,8 +25,9 @@ stop):
 - stop: once the node's stop reached BRAKE, SHUTDOWN (READY TO SWITCH ON); a node FAULT sends
   QUICK STOP (the drive decelerates on its quick-stop ramp).
 - health: a drive heartbeat older than ``drive.heartbeat_timeout_s`` is a lost drive
-  (``DRIVE_LOST``); a FAULT statusword, an EMCY, or not OPERATION ENABLED
-  ``drive.enable_timeout_s`` after arming is a drive fault (``PLANT_FAULT``).
+  (``DRIVE_LOST``); a FAULT statusword (once the drive has been enabled since arming: a
+  fault from before is what the enable sequence resets), or not OPERATION ENABLED
+  ``drive.enable_timeout_s`` after arming, is a drive fault (``PLANT_FAULT``).
 """
 
 from __future__ import annotations
@@ -99,6 +100,7 @@ class _Drive:
     emcy_code: int = 0
     cw_last: int = 0
     nmt_request_ns: int | None = None
+    enabled_since_arm: bool = False
 
     @property
     def state(self) -> str:
@@ -198,6 +200,8 @@ class Cia402Drive(DriveAdapter):
     def _on_tpdo1(self, i: int, m: Any) -> None:
         d = self.drives[i]
         d.statusword = int(m["Statusword"].raw)
+        if self._armed_ns is not None and d.state == OPERATION_ENABLED:
+            d.enabled_since_arm = True
         d.position = int(m["Position actual value"].raw)
         d.new_position = True
         left, right = self.drives
@@ -233,9 +237,12 @@ class Cia402Drive(DriveAdapter):
             return StopReason.NONE
         if not all(self._alive(d, now_ns) for d in self.drives):
             return StopReason.DRIVE_LOST
-        if any(d.state in ("FAULT", "FAULT REACTION ACTIVE") for d in self.drives):
-            return StopReason.PLANT_FAULT
         late = self._armed_ns is not None and now_ns - self._armed_ns >= self._enable_timeout_ns
+        for d in self.drives:
+            # A fault from before this arm is what the enable sequence resets: it counts once
+            # the drive has been enabled since arming, or when the enable window is over.
+            if d.state in ("FAULT", "FAULT REACTION ACTIVE") and (d.enabled_since_arm or late):
+                return StopReason.PLANT_FAULT
         if late and any(d.state != OPERATION_ENABLED for d in self.drives):
             return StopReason.PLANT_FAULT
         return StopReason.NONE
@@ -290,6 +297,8 @@ class Cia402Drive(DriveAdapter):
         running = tick.state is NodeState.RUNNING
         if running and self._armed_ns is None:
             self._armed_ns = now
+            for d in self.drives:
+                d.enabled_since_arm = False
         elif not running:
             self._armed_ns = None
         self.net.poll(now)  # the controller's heartbeat

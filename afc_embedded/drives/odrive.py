@@ -10,8 +10,9 @@
   ramp on) the axes are asked for IDLE, repeated until the heartbeat shows it. A FAULT sends
   ``Estop`` once (the drive disarms at once and latches an error).
 - Health: a heartbeat older than ``drive.heartbeat_timeout_s`` is a lost drive
-  (``DRIVE_LOST``); a non-zero axis error, or an axis that is not in closed loop
-  ``drive.enable_timeout_s`` after arming (an unexpected IDLE), is a drive fault
+  (``DRIVE_LOST``); a non-zero axis error (once the axis is in closed loop: an error latched
+  before the arm is cleared by the closed-loop request), or an axis that is not in closed
+  loop ``drive.enable_timeout_s`` after arming (an unexpected IDLE), is a drive fault
   (``PLANT_FAULT``).
 - Feedback: ``Get_Encoder_Estimates`` (motor revolutions) of both axes make one sample of
   wheel counts; the interval is the receive-time gap rounded to whole encoder periods.
@@ -173,10 +174,13 @@ class OdriveDrive(DriveAdapter):
         for a in self.axes:
             if not self._alive(a, now_ns):
                 return StopReason.DRIVE_LOST
-        for a in self.axes:
-            if a.axis_error:
-                return StopReason.PLANT_FAULT
         late = self._armed_ns is not None and now_ns - self._armed_ns >= self._enable_timeout_ns
+        for a in self.axes:
+            # An error latched before this arm (a watchdog expiry while the controller was
+            # away) is cleared by the closed-loop request: it counts once the axis is in
+            # closed loop, or when the enable window is over.
+            if a.axis_error and (a.axis_state == AXIS_CLOSED_LOOP or late):
+                return StopReason.PLANT_FAULT
         if late and any(a.axis_state != AXIS_CLOSED_LOOP for a in self.axes):
             return StopReason.PLANT_FAULT
         return StopReason.NONE

@@ -132,3 +132,18 @@ def test_fault_free_circuit_tracks_like_the_afc_drive() -> None:
     assert r["final_state"] == "DISARMED" and r["stop_reason"] == "TRAJECTORY_DONE"
     assert r["rmse_position_m"] < 0.05
     assert r["plant_command_timeouts"] == 0
+
+
+def test_restarted_controller_rearms_after_a_drive_side_stop(rig: DriveRig) -> None:
+    from afc_embedded.runtime.supervisor_node import SupervisorScript
+
+    rig.run_until(3.0)
+    rig.kill_controller()
+    rig.run_for(1.0)  # the drives stopped by their own watchdog and latched its error
+    node = rig.restart_controller()
+    rig.run_for(1.0)
+    t = rig.now_ns / 1e9
+    rig.loop.supervisor.script = SupervisorScript(arm_at_s=t + 0.3)  # release, then press
+    rig.run_for(2.0)
+    assert node.lifecycle.state is NodeState.RUNNING, node.lifecycle
+    assert rig.wheel_speed() > 0.1

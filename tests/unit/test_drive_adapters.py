@@ -106,3 +106,33 @@ def test_bus_load_table_rows() -> None:
     assert [r.split("|")[1].strip() for r in rows] == ["afc", "odrive", "cia402"]
     # afc at 500 kbit/s: 510 frames/s of 8 bytes = 68 850 bit/s = 13.8 %.
     assert "| afc | 510 | 68,850 | 27.5 % | 13.8 % | 6.9 % |" in rows
+
+
+def test_cia402_fault_from_before_the_arm_is_reset_not_a_trip() -> None:
+    import struct
+
+    import can
+
+    from afc_embedded.drives.cia402 import Cia402Drive
+    from afc_embedded.runtime.lifecycle import StopReason
+
+    drv = Cia402Drive(DriveConfig(kind="cia402"), 32768)
+    drv.start()
+
+    def feed(now_ns: int, statusword: int) -> None:
+        for n in (1, 2):
+            drv.intercept(
+                can.Message(arbitration_id=0x700 + n, is_extended_id=False, data=[5]), now_ns
+            )
+            tpdo = struct.pack("<Hi", statusword, 0)
+            drv.intercept(
+                can.Message(arbitration_id=0x180 + n, is_extended_id=False, data=tpdo), now_ns
+            )
+
+    feed(0, 0x0008)  # both drives in FAULT (their heartbeat consumer fired earlier)
+    out = drv.commands(DriveCommandTick(NodeState.RUNNING, False, 0.0, 0.0, 0))
+    assert any(m.arbitration_id == 0x201 and m.data[0] == 0x80 for m in out)  # fault reset
+    feed(100_000_000, 0x0008)
+    assert drv.fault(100_000_000, NodeState.RUNNING) is StopReason.NONE  # within 0.500 s
+    feed(500_000_000, 0x0008)
+    assert drv.fault(500_000_000, NodeState.RUNNING) is StopReason.PLANT_FAULT  # not cleared
