@@ -201,6 +201,7 @@ def one_mode(seconds: float, sensor_sync: bool, phase_s: float) -> dict[str, Any
         "overruns": node.scheduler.overruns(),
         "e2e_errors": codec.e2e_error_count(),
         "final_state": node.lifecycle.state.name,
+        "stop_reason": node.lifecycle.reason.name,
         "phase_lock_unlocked_ticks": lock.corrections if lock else 0,
     }
 

@@ -52,10 +52,13 @@ class PhaseLock:
         self._fn(now_ns)
         if self.newest_wall_ns is None:
             return
-        # The newest frame's age at the tick's start, on the node's clock.
+        # The newest frame's age at this activation's deadline (not its late start: a stall
+        # must not read as a phase error), on the node's clock.
         wall_to_node = self._now() - self._wall()
-        age = now_ns - (self.newest_wall_ns + wall_to_node)
+        age = self.task.next_deadline_ns - (self.newest_wall_ns + wall_to_node)
         p = self.task.period_ns
+        if not -p < age < 2 * p:
+            return  # no recent frame (a gap, a stall): nothing to lock to this period
         err = (age - self.lead_ns + p // 2) % p - p // 2  # in [-P/2, P/2)
         self.last_error_ns = err
         shift = max(-p // 4, min(p // 4, int(self.gain * err)))
