@@ -94,7 +94,7 @@ def pair() -> tuple[socket.socket, socket.socket]:
     return a, b
 
 
-def _child(sock: socket.socket, seconds: float, phase_s: float) -> None:
+def _child(sock: socket.socket, seconds: float, phase_s: float, kind: str) -> None:
     from afc_embedded.config import ControllerConfig
     from afc_embedded.protocol.codec import WheelchairCodec
     from afc_embedded.runtime.clock import MonotonicClock
@@ -102,7 +102,7 @@ def _child(sock: socket.socket, seconds: float, phase_s: float) -> None:
     from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
     from afc_embedded.runtime.trajectories import TrajectoryProvider
     from sim_plant import model
-    from sim_plant.node import PlantNode
+    from sim_plant.drives import build_plant
     from sim_plant.scenario import load_scenario
 
     time.sleep(phase_s)
@@ -110,7 +110,7 @@ def _child(sock: socket.socket, seconds: float, phase_s: float) -> None:
     params = model.ChairParams()
     start = TrajectoryProvider(ControllerConfig()).default.start_pose
     faults = load_scenario("fault-free").fault_set(params)
-    plant = PlantNode(bus, WheelchairCodec.from_dbc(), params, faults, initial_pose=start)
+    plant = build_plant(kind, bus, WheelchairCodec.from_dbc(), params, faults, initial_pose=start)
     sup = SupervisorNode(bus, WheelchairCodec.from_dbc(), SupervisorScript(arm_at_s=1.0))
     clock = MonotonicClock()
     Executor(clock, [plant.scheduler, sup.scheduler]).run(
@@ -123,8 +123,14 @@ def _pct(v: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(q * len(s)))] if s else float("nan")
 
 
-def one_mode(seconds: float, sensor_sync: bool, phase_s: float) -> dict[str, Any]:
+def one_mode(
+    seconds: float, sensor_sync: bool, phase_s: float, kind: str = "afc"
+) -> dict[str, Any]:
+    from dataclasses import replace
+
     from afc_embedded.config import ControllerConfig
+    from afc_embedded.drives.config import DriveConfig
+    from afc_embedded.drives.factory import build_drive
     from afc_embedded.protocol.codec import WheelchairCodec
     from afc_embedded.runtime.clock import MonotonicClock
     from afc_embedded.runtime.controller_node import ControllerNode
@@ -134,21 +140,25 @@ def one_mode(seconds: float, sensor_sync: bool, phase_s: float) -> dict[str, Any
 
     a, b = pair()
     ctx = mp.get_context("fork")
-    child = ctx.Process(target=_child, args=(b, seconds + 0.5, phase_s), daemon=True)
+    child = ctx.Process(target=_child, args=(b, seconds + 0.5, phase_s, kind), daemon=True)
     child.start()
     b.close()
     bus = PipeBus(a)
-    cfg = ControllerConfig()
+    cfg = replace(ControllerConfig(), drive=DriveConfig(kind=kind)).validate()
     codec = WheelchairCodec.from_dbc()
     clock = MonotonicClock()
-    node = ControllerNode(bus, codec, cfg, clock, TrajectoryProvider(cfg))
-    enc_id, cmd_id = codec.frame_id("WheelEncoders"), codec.frame_id("MotorCommand")
+    drive = build_drive(cfg, codec)
+    node = ControllerNode(bus, codec, cfg, clock, TrajectoryProvider(cfg), drive=drive)
+    enc_ids = set(drive.feedback_ids())
+    left = cfg.drive.resolved_node_ids()[0]
+    cmd_id = {"afc": codec.frame_id("MotorCommand"), "odrive": (left << 5) | 0x0D,
+              "cia402": 0x200 + left}[kind]  # fmt: skip
     newest = [0]
     latencies: list[float] = []
     sends: list[int] = []
 
     def enc_tap(msg: can.Message) -> None:
-        if msg.arbitration_id == enc_id and msg.timestamp:
+        if msg.arbitration_id in enc_ids and msg.timestamp:
             newest[0] = int(msg.timestamp * 1e9)
 
     inner_send = bus.send
@@ -163,7 +173,7 @@ def one_mode(seconds: float, sensor_sync: bool, phase_s: float) -> dict[str, Any
     bus.send = send  # type: ignore[method-assign]
     lock = None
     if sensor_sync:
-        lock = PhaseLock(node.scheduler.task("control"), [enc_id], clock.now_ns)
+        lock = PhaseLock(node.scheduler.task("control"), enc_ids, clock.now_ns)
     node.frame_tap = chain_taps(enc_tap, lock.tap if lock else None)
     task = node.scheduler.task("control")
     fn = task.fn
@@ -206,14 +216,17 @@ def one_mode(seconds: float, sensor_sync: bool, phase_s: float) -> dict[str, Any
     }
 
 
-def run(quick: bool = True, seconds: float | None = None, seed: int = 1) -> dict[str, Any]:
+def run(
+    quick: bool = True, seconds: float | None = None, seed: int = 1, drive: str = "afc"
+) -> dict[str, Any]:
     secs = seconds or (10.0 if quick else 300.0)
     phase = random.Random(seed).uniform(0.0, 0.010)
     return {
         "seconds_per_mode": secs,
         "plant_start_phase_ms": phase * 1e3,
-        "free_running": one_mode(secs, False, phase),
-        "sensor_sync": one_mode(secs, True, phase),
+        "drive": drive,
+        "free_running": one_mode(secs, False, phase, drive),
+        "sensor_sync": one_mode(secs, True, phase, drive),
     }
 
 
@@ -222,13 +235,16 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="10 s per mode instead of 300 s")
     ap.add_argument("--seconds", type=float, default=None, help="seconds per mode")
     ap.add_argument("--seed", type=int, default=1, help="seed of the plant's start phase")
+    ap.add_argument("--drive", choices=("afc", "odrive", "cia402"), default="afc",
+                    help="drive protocol between controller and plant (default afc)")  # fmt: skip
     ap.add_argument("--json", action="store_true", help="print JSON")
     args = ap.parse_args()
-    r = run(args.quick, args.seconds, args.seed)
+    r = run(args.quick, args.seconds, args.seed, args.drive)
     if args.json:
         print(json.dumps(r, indent=2))
         return
-    print(f"real-time loop, plant in a separate process, {r['seconds_per_mode']:.0f} s per mode, "
+    print(f"real-time loop, {r['drive']} drive, plant in a separate process, "
+          f"{r['seconds_per_mode']:.0f} s per mode, "
           f"plant start phase {r['plant_start_phase_ms']:.2f} ms")  # fmt: skip
     for mode in ("free_running", "sensor_sync"):
         print(f"  {mode}:")
