@@ -5,6 +5,10 @@ update ports), supervise (freshness, plausibility, lifecycle), compute (the casc
 RUNNING, a ramped or immediate stop otherwise), and send one ``MotorCommand``. Status frames
 go out on their own DBC cycle times. The node never trusts the law: a non-finite output
 trips a safe stop and a zero command goes out instead.
+
+The motor drives are reached through a drive adapter (``afc_embedded/drives``): it turns the
+wheel command into the drive's frames (one ``MotorCommand`` on this project's DBC) and the
+drive's feedback into wheel counts, and reports the drives' health.
 """
 
 from __future__ import annotations
