@@ -32,6 +32,8 @@ class DriveConfig:
     heartbeat_timeout_s: float = 0.300
     # After arming, the drives must report enabled (closed loop / operation enabled) by then.
     enable_timeout_s: float = 0.500
+    # The chair has a gyro sending ImuYawRate. False: a chair without one (docs/drives.md).
+    gyro: bool = True
 
     def resolved_node_ids(self) -> tuple[int, int]:
         return self.node_ids if self.node_ids is not None else DEFAULT_NODE_IDS[self.kind]
@@ -72,6 +74,8 @@ class DriveConfig:
                 raise ConfigError(
                     f"{where}: drive.{name}: expected a finite number > {lo} and <= {hi}, got {v!r}"
                 )
+        if not isinstance(self.gyro, bool):
+            raise ConfigError(f"{where}: drive.gyro: expected true or false, got {self.gyro!r}")
         c = self.counts_per_motor_rev
         if not isinstance(c, int) or isinstance(c, bool) or c <= 0:
             raise ConfigError(
@@ -85,7 +89,7 @@ def drive_from_table(where: str, data: object) -> DriveConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: [drive]: expected a table, got {type(data).__name__}")
     known = {"kind", "node_ids", "direction", "gear_ratio", "counts_per_motor_rev",
-             "heartbeat_timeout_s", "enable_timeout_s"}  # fmt: skip
+             "heartbeat_timeout_s", "enable_timeout_s", "gyro"}  # fmt: skip
     unknown = sorted(set(data) - known)
     if unknown:
         raise ConfigError(

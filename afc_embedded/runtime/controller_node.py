@@ -269,7 +269,8 @@ class ControllerNode:
 
     def _lifecycle_inputs(self, now_ns: int) -> LifecycleInputs:
         enc_ok = self.encoders.fresh(now_ns)
-        gyro_ok = self.gyro.fresh(now_ns)
+        # A chair without a gyro ([drive] gyro = false, docs/drives.md) does not wait for one.
+        gyro_ok = self.gyro.fresh(now_ns) or not self.cfg.drive.gyro
         drive_ok = self.drive.fresh(now_ns)
         trip = self._trip
         if trip is StopReason.NONE and self.lifecycle.state is NodeState.RUNNING:
