@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from afc_embedded.control.registry import CONTROLLERS, SECTIONS, build_law
+from afc_embedded.drives.config import DriveConfig, drive_from_table
 from afc_embedded.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -70,6 +71,8 @@ class ControllerConfig:
     # The other laws' sections ([robust], [adaptive], [resilient], [pid], [limits], ...:
     # control/registry.py SECTIONS), by section name.
     law_params: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    # How the motor drives are reached (afc_embedded/drives): this project's DBC by default.
+    drive: DriveConfig = field(default_factory=DriveConfig)
 
     def validate(self, where: str = "config") -> ControllerConfig:
         if self.controller not in CONTROLLERS:
@@ -123,6 +126,7 @@ class ControllerConfig:
                     raise ConfigError(
                         f"{where}: {section}.{k}: expected a finite number, got {v!r}"
                     )
+        self.drive.validate(where)
         # Every law's own parameter checks (unknown keys, signs) run now, before any bus
         # opens: all of them, since a live switch may select any.
         for name in CONTROLLERS:
@@ -176,6 +180,8 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             top[key] = _section(where, RateConfig, value, key)
         elif key == "safety":
             top[key] = _section(where, SafetyConfig, value, key)
+        elif key == "drive":
+            top[key] = drive_from_table(where, value)
         elif key in ("antifragile", "inner_pid"):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
@@ -190,7 +196,7 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             raise ConfigError(
                 f"{where}: unknown key {key!r}; expected controller, trajectory, "
                 "trajectory_scale, waypoints_file, [geometry], [rates], [safety], "
-                + ", ".join(f"[{name}]" for name in SECTIONS)
+                + ", ".join(f"[{name}]" for name in (*SECTIONS, "drive"))
             )
     if law_params:
         top["law_params"] = law_params

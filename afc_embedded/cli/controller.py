@@ -7,6 +7,9 @@ import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
+
+import can
 
 from afc_embedded import __version__
 from afc_embedded.cli.common import (
@@ -18,13 +21,17 @@ from afc_embedded.cli.common import (
     positive_float,
     setup_logging,
 )
+from afc_embedded.cli.drive_args import add_drive_arguments, apply_drive_arguments
 from afc_embedded.config import CONTROLLERS, ControllerConfig, RateConfig, load_config
+from afc_embedded.drives.base import DriveAdapter
+from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
 from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
 from afc_embedded.runtime.lifecycle import NodeState
+from afc_embedded.runtime.listen_only import ListenOnlyBus
 from afc_embedded.runtime.scheduler import Executor
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 
@@ -36,6 +43,8 @@ examples:
   afc-controller --bus vcan0                         SocketCAN vcan0, ANTIFRAGILE, ARTEMIC circuit
   afc-controller -i pcan -c PCAN_USBBUS1 -b 500000   a PEAK USB adapter at 500 kbit/s
   afc-controller --bus can0 --config chair.toml --log run.asc --duration 90
+  afc-controller --bus can0 --drive odrive --node-ids 3,4   ODrive axes over CANSimple
+  afc-controller --bus can0 --drive cia402 --node-ids 1,2   CANopen CiA 402 drives
 
 The node sends brake commands until a SUPERVISOR (joystick/HMI module, or afc-supervisor)
 streams DriveCommand with the run request first inactive, then active. It stops (latched)
@@ -54,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_bus_arguments(p)
+    add_drive_arguments(p)
     g = p.add_argument_group("control")
     g.add_argument(
         "--controller",
@@ -104,6 +114,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="log every frame sent and accepted (can.Logger "
         "format by extension: .asc, .blf, .log, .csv, .trc, ...)",
     )
+    r.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="listen-only: read, compute and log as usual, send nothing (a first look at a "
+        "real chair; --log then also shows the frames it would have sent)",
+    )
+    r.add_argument(
+        "--check",
+        type=positive_float,
+        nargs="?",
+        const=3.0,
+        default=None,
+        metavar="S",
+        help="listen-only bring-up report after S seconds (default 3): nodes answering, "
+        "stream rates against their cycle times, E2E and drive heartbeat state; exit 1 if "
+        "any item fails",
+    )
+    r.add_argument(
+        "--sdo-setup",
+        action="store_true",
+        help="with --drive cia402: write the drives' PDO mapping, mode (profile velocity) and "
+        "heartbeat producer/consumer by SDO before the loop starts (see docs/drives.md)",
+    )
+    r.add_argument(
+        "--sensor-sync",
+        action="store_true",
+        help="phase the control tick to the wheel feedback stream (run about 0.5 ms after "
+        "each encoder frame arrives) instead of a free-running grid",
+    )
     r.add_argument("-v", "--verbose", action="count", default=1, help="more log output")
     r.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -131,7 +170,8 @@ def config_from_args(args: argparse.Namespace) -> ControllerConfig:
             outer_period_s=1.0 / args.outer_rate if args.outer_rate else rates.outer_period_s,
         )
         changes["rates"] = rates
-    return replace(cfg, **changes).validate("command line") if changes else cfg.validate()  # type: ignore[arg-type]
+    cfg = replace(cfg, **changes).validate("command line") if changes else cfg.validate()  # type: ignore[arg-type]
+    return apply_drive_arguments(cfg, args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,29 +184,56 @@ def main(argv: list[str] | None = None) -> int:
             args.dbc, max_delta_counter=cfg.safety.e2e_max_delta_counter
         )
         provider = TrajectoryProvider(cfg)
+        drive = build_drive(cfg, codec)
         kw = bus_kwargs(args)
         frame_log = FrameLog(args.log) if args.log else None
+        if args.sdo_setup and cfg.drive.kind != "cia402":
+            raise AfcError("--sdo-setup: only for --drive cia402")
+        if args.sdo_setup and (args.dry_run or args.check is not None):
+            raise AfcError("--sdo-setup writes to the drives: not with --dry-run or --check")
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
     stop = StopFlag()
     stop.install()
     try:
-        bus = open_bus(kw, codec.receive_filters(CONSUMED))
+        bus = open_bus(kw, codec.receive_filters(CONSUMED) + drive_filters(drive))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
+    if args.sdo_setup:
+        from afc_embedded.drives.cia402_setup import configure_drives
+
+        try:
+            for line in configure_drives(bus, cfg.drive.resolved_node_ids()):
+                log.info("SDO setup: %s", line)
+        except AfcError as e:
+            bus.shutdown()
+            fail(PROG, str(e), EXIT_RUNTIME)
+    listen_only = args.dry_run or args.check is not None
+    if listen_only:
+        bus = cast(can.BusABC, ListenOnlyBus(bus))
     clock = MonotonicClock()
-    node = ControllerNode(bus, codec, cfg, clock, provider)
+    node = ControllerNode(bus, codec, cfg, clock, provider, drive=drive)
     if frame_log:
         node.frame_tap = frame_log.tap()
+    if args.sensor_sync:
+        from afc_embedded.runtime.phase_lock import PhaseLock, chain_taps
+
+        lock = PhaseLock(node.scheduler.task("control"), drive.feedback_ids(), clock.now_ns)
+        node.frame_tap = chain_taps(lock.tap, node.frame_tap)
+    if args.check is not None:
+        return _check(node, bus, codec, drive, clock, args.check, stop, frame_log)
     log.info(
-        "%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer",
+        "%s on %s: %s drive, %s, %s, %.0f Hz control / %.0f Hz outer",
         PROG,
         describe(kw),
+        drive.kind,
         cfg.controller,
         cfg.trajectory,
         1 / cfg.rates.control_period_s,
         1 / cfg.rates.outer_period_s,
     )
+    if listen_only:
+        log.warning("dry run: listen-only, nothing is sent on %s", describe(kw))
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
@@ -184,6 +251,44 @@ def main(argv: list[str] | None = None) -> int:
         file=sys.stderr,
     )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME
+
+
+def _check(
+    node: ControllerNode,
+    bus: can.BusABC,
+    codec: WheelchairCodec,
+    drive: DriveAdapter,
+    clock: MonotonicClock,
+    duration_s: float,
+    stop: StopFlag,
+    frame_log: FrameLog | None,
+) -> int:
+    from afc_embedded.runtime.bringup import FrameCounter, report
+
+    counter = FrameCounter()
+    logger_tap = node.frame_tap
+
+    def tap(msg: can.Message) -> None:
+        counter(msg)
+        if logger_tap is not None:
+            logger_tap(msg)
+
+    node.frame_tap = tap
+    print(f"{PROG} --check: listening {duration_s:.1f} s, sending nothing", file=sys.stderr)
+    t0 = clock.now_ns()
+    try:
+        Executor(clock, [node.scheduler]).run(until_ns=t0 + int(duration_s * 1e9), should_stop=stop)
+    finally:
+        if frame_log:
+            frame_log.close()
+        bus.shutdown()
+    elapsed = (clock.now_ns() - t0) / 1e9
+    verdicts = report(codec, drive, counter, max(elapsed, 1e-3), clock.now_ns())
+    for v in verdicts:
+        print(v.line())
+    bad = sum(not v.ok for v in verdicts)
+    print(f"{PROG} --check: {'all items OK' if not bad else f'{bad} item(s) FAIL'}")
+    return 0 if not bad else EXIT_RUNTIME
 
 
 if __name__ == "__main__":  # pragma: no cover

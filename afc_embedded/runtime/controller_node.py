@@ -5,6 +5,10 @@ update ports), supervise (freshness, plausibility, lifecycle), compute (the casc
 RUNNING, a ramped or immediate stop otherwise), and send one ``MotorCommand``. Status frames
 go out on their own DBC cycle times. The node never trusts the law: a non-finite output
 trips a safe stop and a zero command goes out instead.
+
+The motor drives are reached through a drive adapter (``afc_embedded/drives``): it turns the
+wheel command into the drive's frames (one ``MotorCommand`` on this project's DBC) and the
+drive's feedback into wheel counts, and reports the drives' health.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from afc_embedded.control.cascade import CascadeState, TrackingCascade
 from afc_embedded.control.kinematics import tracking_errors
 from afc_embedded.control.registry import LAWS, build_cascade
 from afc_embedded.control.types import Measured, Pose, ReferenceSample, WheelSpeeds
+from afc_embedded.drives.afc import AfcDrive
+from afc_embedded.drives.base import DriveAdapter, DriveCommandTick, WheelSample
 from afc_embedded.estimation.odometry import (
     OdometryParams,
     OdometryState,
@@ -29,6 +35,7 @@ from afc_embedded.estimation.odometry import (
 )
 from afc_embedded.planning import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.bus_health import BusHealth
 from afc_embedded.runtime.clock import Clock
 from afc_embedded.runtime.lifecycle import (
     Lifecycle,
@@ -80,8 +87,14 @@ class ControllerNode:
         clock: Clock,
         trajectory_for: Callable[[int], Trajectory],
         initial_pose: Pose | None = None,
+        drive: DriveAdapter | None = None,
     ) -> None:
         self.bus = bus
+        # The motor drives' interface (afc_embedded/drives): this project's DBC by default.
+        self.drive_if: DriveAdapter = drive if drive is not None else AfcDrive(codec)
+        self._drive_started = False
+        # Error frames, bus-off / error-passive, ENOBUFS (runtime/bus_health.py).
+        self.bus_health = BusHealth()
         self.codec = codec
         self._foreign = codec.foreign_ids(CONSUMED)
         self.cfg = config
@@ -109,8 +122,7 @@ class ControllerNode:
         self.cascade: TrackingCascade = self.laws[self.active_law]
         self.cascade_state: CascadeState = self.cascade.initial_state()
         self._dt_s = r.control_period_s
-        self._enc_cycle_s = codec.cycle_time_s("WheelEncoders")
-        self._last_enc_counter: int | None = None
+        self._enc_cycle_s = self.drive_if.feedback_period_s
         self._arm_ns = 0
         self._trip = StopReason.NONE
         self._stop_targets = WheelSpeeds(0.0, 0.0)
@@ -156,13 +168,14 @@ class ControllerNode:
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
         self._check_overrun()
+        self._check_drive(now_ns)
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
         self._trip = StopReason.NONE
         if self.lifecycle.state is not prev.state:
             self._on_transition(prev, now_ns)
         mode, volts = self._command(now_ns)
-        self._send_motor(mode, volts)
+        self._send_motor(mode, volts, now_ns)
 
     def _drain(self, now_ns: int) -> None:
         fresh: set[str] = set()
@@ -177,35 +190,48 @@ class ControllerNode:
                     self.codec.check_no_data(name)
 
     def _drain_frames(self, now_ns: int, fresh: set[str]) -> None:
-        got = drain(self.bus, self.codec, self._foreign, self.counters, self.frame_tap)
+        drv = self.drive_if
+        got = drain(
+            self.bus,
+            self.codec,
+            self._foreign,
+            self.counters,
+            self.frame_tap,
+            lambda m: self._intercept(m, now_ns),
+        )
         for d in got.accepted:
             assert d.name is not None  # drain returns accepted frames only
             fresh.add(d.name)
-            if d.name == "WheelEncoders":
-                self._on_encoders(d.signals, now_ns)
+            if drv.on_decoded(d.name, d.signals, now_ns):
+                pass  # the drive's feedback (WheelEncoders on this project's DBC)
             elif d.name == "ImuYawRate":
                 self.gyro.put(d.signals, now_ns)
             elif d.name == "DriveCommand":
                 self._on_drive(d.signals, now_ns)
             elif d.name == "PlantStatus":
                 self.plant_status.put(d.signals, now_ns)
+        for sample in drv.take_samples():
+            self._on_encoders(sample, now_ns)
+        bus_trip = self.bus_health.take_trip()
+        if bus_trip is not None:
+            self._bus_error(f"CAN controller {bus_trip}")
         if got.error is not None:
             self._bus_error(f"receive failed: {got.error}")
         elif got.full:
             self.counters.rx_backlog += 1
 
-    def _on_encoders(self, sig: dict[str, float], now_ns: int) -> None:
+    def _intercept(self, msg: can.Message, now_ns: int) -> bool:
+        if msg.is_error_frame:
+            self.bus_health.on_error_frame(msg)
+            return False  # the codec still classifies and counts it
+        return self.drive_if.intercept(msg, now_ns)
+
+    def _on_encoders(self, sample: WheelSample, now_ns: int) -> None:
         if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:
             # After a stale period (a restarted plant counts from 0 again) the first sample
             # is a new reference, not a displacement: keep the pose, drop the old counts.
             self.odometry = OdometryState(self.odometry.pose)
-            self._last_enc_counter = None
-        counter = int(sig["E2E_Counter"])
-        # The sample interval comes from the sender's counter, not our receive time: receive
-        # jitter across processes must not become speed noise.
-        steps = 1 if self._last_enc_counter is None else (counter - self._last_enc_counter) % 16
-        self._last_enc_counter = counter
-        counts = (int(sig["LeftCount"]), int(sig["RightCount"]))
+        counts, steps = sample.counts, sample.steps
         self.odometry = update_odometry(
             self._odo_params, self.odometry, counts, max(steps, 1) * self._enc_cycle_s
         )
@@ -213,7 +239,7 @@ class ControllerNode:
         if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:
             self.counters.plausibility += 1
             self._trip = StopReason.PLAUSIBILITY
-        self.encoders.put(sig, now_ns)
+        self.encoders.put({"LeftCount": counts[0], "RightCount": counts[1]}, now_ns)
 
     def _on_drive(self, sig: dict[str, float], now_ns: int) -> None:
         # Debounce the arming input: a run/release value counts only after ARM_DEBOUNCE
@@ -245,9 +271,16 @@ class ControllerNode:
         if self._consecutive_overruns >= self.cfg.safety.overrun_budget:
             self._trip = StopReason.OVERRUN
 
+    def _check_drive(self, now_ns: int) -> None:
+        # The drive's own health (heartbeat, fault, enable state): a trip for this tick.
+        reason = self.drive_if.fault(now_ns, self.lifecycle.state)
+        if reason is not StopReason.NONE and self._trip is StopReason.NONE:
+            self._trip = reason
+
     def _lifecycle_inputs(self, now_ns: int) -> LifecycleInputs:
         enc_ok = self.encoders.fresh(now_ns)
-        gyro_ok = self.gyro.fresh(now_ns)
+        # A chair without a gyro ([drive] gyro = false, docs/drives.md) does not wait for one.
+        gyro_ok = self.gyro.fresh(now_ns) or not self.cfg.drive.gyro
         drive_ok = self.drive.fresh(now_ns)
         trip = self._trip
         if trip is StopReason.NONE and self.lifecycle.state is NodeState.RUNNING:
@@ -390,8 +423,12 @@ class ControllerNode:
             return MODE_BRAKE, (0.0, 0.0)
         return MODE_VOLTAGE, volts
 
-    def _send_motor(self, mode: int, volts: tuple[float, float]) -> None:
+    def _send_motor(self, mode: int, volts: tuple[float, float], now_ns: int = 0) -> None:
         lim = 24.0
+        if self.drive_if.velocity_setpoints and mode != MODE_BRAKE:
+            # The drive closes its own speed loop: it gets the wheel-speed targets.
+            t = self.cascade_state.targets
+            volts, lim = (t.left_radps, t.right_radps), self.cfg.safety.max_wheel_speed_radps
         # Last line of defence: clamping a NaN with min/max would yield a full-scale
         # set-point, so anything non-finite becomes a brake command here.
         if mode == MODE_BRAKE or not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
@@ -401,7 +438,9 @@ class ControllerNode:
         self.last_volts = (left, right)
         if left != 0.0 or right != 0.0:
             self.counters.nonzero_commands += 1
-        self._send("MotorCommand", {"Mode": mode, "LeftSetpoint": left, "RightSetpoint": right})
+        self._send_drive(
+            DriveCommandTick(self.lifecycle.state, mode == MODE_BRAKE, left, right, now_ns)
+        )
         ref = self.last_reference
         if self.lifecycle.state is NodeState.RUNNING and ref is not None:
             self._send(
@@ -414,6 +453,20 @@ class ControllerNode:
                 },
             )
 
+    def _send_drive(self, tick: DriveCommandTick | None) -> None:
+        """The drive's frames for this tick (None: the shutdown frames)."""
+        drv = self.drive_if
+        try:
+            msgs = drv.start() if not self._drive_started else []
+            self._drive_started = True
+            msgs += drv.commands(tick) if tick is not None else drv.shutdown()
+        except ValueError as e:  # strict encode: a value we cannot represent is not sent
+            log.error("not sending the %s drive command: %s", drv.kind, e)
+            self._trip = StopReason.NOT_FINITE
+            return
+        for msg in msgs:
+            self._send_msg(drv.kind, msg)
+
     def _send(self, name: str, values: dict[str, float | int]) -> None:
         try:
             msg = self.codec.encode(name, values)
@@ -421,12 +474,19 @@ class ControllerNode:
             log.error("not sending %s: %s", name, e)
             self._trip = StopReason.NOT_FINITE
             return
+        self._send_msg(name, msg)
+
+    def _send_msg(self, name: str, msg: can.Message) -> None:
         try:
             self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as e:
             self.counters.send_errors += 1
-            self._bus_error(f"send {name} failed: {e}")
+            # A full TX queue (ENOBUFS) stops only when it persists; other failures at once.
+            command = name == self.drive_if.kind
+            if self.bus_health.send_failed(e, self.counters.ticks, command):
+                self._bus_error(f"send {name} failed: {e}")
             return
+        self.bus_health.send_ok(name == self.drive_if.kind)
         self.counters.frames_sent += 1
         if self.frame_tap is not None:
             msg.timestamp = time.time()
@@ -491,9 +551,7 @@ class ControllerNode:
     def shutdown(self, frames: int = 3) -> None:
         """Send brake commands before the process goes away (Ctrl-C, end of run)."""
         for _ in range(frames):
-            self._send(
-                "MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0, "RightSetpoint": 0.0}
-            )
+            self._send_drive(None)
 
 
 def _toward_zero(x: float, step: float) -> float:
