@@ -27,6 +27,7 @@ from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScrip
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.node import PlantNode
+from sim_plant.recording import BusRecorder
 from sim_plant.scenario import load_scenario
 
 _channels = itertools.count()
@@ -43,6 +44,8 @@ class LoopOptions:
     duration_s: float | None = None
     dbc: str | None = None
     plant_params: model.ChairParams = field(default_factory=model.ChairParams)
+    # A CAN log file (.blf, .asc, ...) to record the whole bus to (sim_plant/recording.py).
+    record: str | None = None
 
 
 @dataclass
@@ -95,6 +98,10 @@ class ClosedLoop:
                 self.scorer.scheduler,
             ],
         )
+        self.recorder: BusRecorder | None = None
+        if opts.record:
+            self.recorder = BusRecorder(opts.record, self.clock)
+            self.controller.frame_tap = self.recorder.tap
 
     def finished(self) -> bool:
         lc = self.controller.lifecycle
@@ -121,6 +128,8 @@ class ClosedLoop:
             )
         finally:
             self.controller.shutdown()
+            if self.recorder is not None:
+                self.recorder.close()
         wall = time.perf_counter() - w0
         return LoopResult(self.report((self.clock.now_ns() - t0) / 1e9, wall), wall)
 
@@ -156,5 +165,7 @@ class ClosedLoop:
         }
 
     def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
         for b in self.buses:
             b.shutdown()
