@@ -135,8 +135,15 @@ def run_cascade(
     for i, (label, start, stop) in enumerate(windows):
         if label != "fault-free":
             ax.axvspan(start, stop, color=f"C{i % 10}", alpha=0.08, lw=0)
-        ax.text((start + stop) / 2, 1.0, label, transform=ax.get_xaxis_transform(),
-                ha="center", va="bottom", fontsize=8)
+        ax.text(
+            (start + stop) / 2,
+            1.0,
+            label,
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("Euclidean position error [m]")
     ax.grid(True, alpha=0.3)
@@ -181,7 +188,12 @@ def main(args: argparse.Namespace) -> int:
     controllers = check_controllers(args.controllers or list(available_controllers()))
     out = out_dir(args.out)
     data = run_cascade(
-        out, controllers, args.scenario, args.seed, args.duration, args.jobs,
+        out,
+        controllers,
+        args.scenario,
+        args.seed,
+        args.duration,
+        args.jobs,
         progress=not args.no_progress,
     )
     print(data["text"])

@@ -10,7 +10,7 @@ from typing import Any
 
 from afc_embedded.cli.common import positive_float
 
-__all__ = ["add_pool_options", "fmt", "out_dir", "positive_int", "positive_float", "write_json"]
+__all__ = ["add_pool_options", "fmt", "out_dir", "positive_float", "positive_int", "write_json"]
 
 
 def positive_int(text: str) -> int:

@@ -134,8 +134,10 @@ def read_run(run: str | Path, dbc: str | Path | None = None) -> RecordedRun:
             sig = {k: float(v) for k, v in raw.items()}  # type: ignore[arg-type]
             name = spec.name
             if name == "TrackingState":
-                name = "TrackingState.ERRORS" if int(sig.get("Page", 0)) == 1 else (
-                    "TrackingState.POSE"
+                name = (
+                    "TrackingState.ERRORS"
+                    if int(sig.get("Page", 0)) == 1
+                    else ("TrackingState.POSE")
                 )
             ts, rows = out.frames.setdefault(name, ([], []))
             ts.append(float(msg.timestamp))

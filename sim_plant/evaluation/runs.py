@@ -236,9 +236,7 @@ def run_specs(
     n_jobs = default_jobs() if jobs is None else max(1, jobs)
     n_jobs = min(n_jobs, max(1, len(specs)))
     results: list[Result | None] = [None] * len(specs)
-    bar = tqdm(
-        total=len(specs), desc=desc, unit="run", file=sys.stderr, disable=not progress
-    )
+    bar = tqdm(total=len(specs), desc=desc, unit="run", file=sys.stderr, disable=not progress)
     w0 = time.perf_counter()
     it = _dask(specs, client) if client is not None else _local(specs, n_jobs)
     try:

@@ -3,6 +3,7 @@ rank rule, and the Taleb-Douady curvature of an error response."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -44,12 +45,10 @@ def curvature(amplitudes: Sequence[float], errors: Sequence[float]) -> list[floa
         raise ValueError("curvature: amplitudes and errors differ in length")
     if len(amplitudes) < 3:
         raise ValueError("curvature: needs at least 3 amplitudes")
-    steps = [b - a for a, b in zip(amplitudes, amplitudes[1:], strict=False)]
-    if any(abs(s - steps[0]) > 1e-9 * max(1.0, abs(steps[0])) for s in steps) or steps[0] <= 0:
+    steps = [b - a for a, b in itertools.pairwise(amplitudes)]
+    if steps[0] <= 0 or any(abs(s - steps[0]) > 1e-6 * steps[0] for s in steps):
         raise ValueError("curvature: amplitudes must be increasing and evenly spaced")
-    return [
-        (errors[i + 1] + errors[i - 1]) / 2.0 - errors[i] for i in range(1, len(errors) - 1)
-    ]
+    return [(errors[i + 1] + errors[i - 1]) / 2.0 - errors[i] for i in range(1, len(errors) - 1)]
 
 
 def verdict(mean: float, low: float, high: float, scale: float, tol: float = 0.01) -> str:

@@ -98,9 +98,7 @@ def build_specs(
                     if record_dir is not None:
                         suffix = "" if cond == "paper" else f"-{cond}"
                         rec = str(record_dir / f"{c}-{sc}{suffix}-s{seed}.blf")
-                    specs.append(
-                        RunSpec(c, sc, seed, CONDITIONS[cond], duration_s, rec, tag=cond)
-                    )
+                    specs.append(RunSpec(c, sc, seed, CONDITIONS[cond], duration_s, rec, tag=cond))
     return specs
 
 
@@ -274,9 +272,7 @@ def run_table1(
     """Run the table and write its files; return the summary and the printed text."""
     conds = conditions_for(compensation)
     seed_list = list(range(seeds))
-    specs = build_specs(
-        controllers, seed_list, conds, duration_s, out / "runs" if record else None
-    )
+    specs = build_specs(controllers, seed_list, conds, duration_s, out / "runs" if record else None)
     run = run_specs(specs, jobs=jobs, desc="table1", progress=progress)
     summary = summarize(run.results, controllers, conds)
     text = format_tables(summary, controllers)
