@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from afc_embedded.plotting import plt
 from sim_plant.evaluation.common import add_pool_options, fmt, out_dir, write_json
 from sim_plant.evaluation.controllers import (
     PAPER_CONTROLLERS,
@@ -25,6 +24,7 @@ from sim_plant.evaluation.controllers import (
     check_controllers,
 )
 from sim_plant.evaluation.logread import read_run
+from sim_plant.evaluation.mpl import pyplot
 from sim_plant.evaluation.runs import RunSpec, run_specs, versions
 from sim_plant.scenario import Scenario, load_scenario
 
@@ -121,6 +121,7 @@ def run_cascade(
         for c in controllers
     ]
     run = run_specs(specs, jobs=jobs, desc="cascade", progress=progress)
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(12, 4.5), constrained_layout=True)
     per: dict[str, Any] = {}
     end = 0.0

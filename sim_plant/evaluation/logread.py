@@ -14,12 +14,13 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import can
 import cantools
 import numpy as np
 import numpy.typing as npt
+from cantools.database.can import Database
 
 from afc_embedded.control.kinematics import tracking_errors
 from afc_embedded.control.types import Pose
@@ -109,7 +110,7 @@ def read_run(run: str | Path, dbc: str | Path | None = None) -> RecordedRun:
     log = find_log(run)
     side = sidecar_path(log)
     sidecar = json.loads(side.read_text()) if side.is_file() else None
-    db = cantools.database.load_file(str(dbc or default_dbc_location()))
+    db = cast(Database, cantools.database.load_file(str(dbc or default_dbc_location())))
     by_id = {m.frame_id: m for m in db.messages}
     out = RecordedRun(log, sidecar)
     for m in db.messages:
@@ -127,11 +128,11 @@ def read_run(run: str | Path, dbc: str | Path | None = None) -> RecordedRun:
                 out.unknown_frames += 1
                 continue
             try:
-                raw = spec.decode(bytes(msg.data), decode_choices=False)
+                raw = cast(dict[str, Any], spec.decode(bytes(msg.data), decode_choices=False))
             except Exception:
                 out.undecodable_frames += 1
                 continue
-            sig = {k: float(v) for k, v in raw.items()}  # type: ignore[arg-type]
+            sig = {k: float(v) for k, v in raw.items()}
             name = spec.name
             if name == "TrackingState":
                 name = (

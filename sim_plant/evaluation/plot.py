@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from afc_embedded.plotting import plt
 from sim_plant.evaluation.common import fmt
 from sim_plant.evaluation.logread import (
     RecordedRun,
@@ -24,6 +23,7 @@ from sim_plant.evaluation.logread import (
     derivative,
     read_run,
 )
+from sim_plant.evaluation.mpl import pyplot
 
 HELP = "re-plot a recorded run (.blf/.asc log) from the log and the DBC alone"
 EPILOG = """\
@@ -74,6 +74,7 @@ def summary_text(run: RecordedRun) -> str:
 
 
 def plot_recorded(run: RecordedRun, out: Path) -> Path:
+    plt = pyplot()
     fig = plt.figure(figsize=(16, 10), constrained_layout=True)
     gs = fig.add_gridspec(4, 3, width_ratios=(1.3, 1, 1))
     t0 = run.t0()

@@ -203,7 +203,7 @@ def _dask(specs: Sequence[RunSpec], client: Any) -> Iterator[tuple[int, Result]]
     futures = client.map(run_one, list(specs), pure=False)
     index = {f.key: i for i, f in enumerate(futures)}
     try:
-        for f in dask_completed(futures):
+        for f in dask_completed(futures):  # type: ignore[no-untyped-call]
             yield index[f.key], f.result()
     except BaseException:
         client.cancel(futures)
@@ -218,7 +218,7 @@ def dask_client(address: str) -> Any:
         raise SystemExit(
             "afc-eval: error: --dask needs the optional Dask extra: pip install 'afc[dask]'"
         ) from None
-    return Client(address)
+    return Client(address)  # type: ignore[no-untyped-call]
 
 
 def run_specs(

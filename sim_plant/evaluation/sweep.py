@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from afc_embedded.plotting import plt
 from sim_plant.evaluation.common import (
     add_pool_options,
     fmt,
@@ -34,6 +33,7 @@ from sim_plant.evaluation.controllers import (
     build_config,
     check_controllers,
 )
+from sim_plant.evaluation.mpl import pyplot
 from sim_plant.evaluation.runs import ERRORS, RunSpec, dask_client, run_specs, versions
 from sim_plant.evaluation.stats import curvature, mean_ci95, verdict
 from sim_plant.faults import FaultSpec, FaultType, Wheel
@@ -348,6 +348,7 @@ def format_sweep(s: dict[str, Any]) -> str:
 
 
 def heatmap(path: Path, grid: Grid, done: dict[str, dict[str, Any]], metric: str) -> None:
+    plt = pyplot()
     nc, nd = len(grid.controllers), len(grid.durations)
     fig, axes = plt.subplots(
         nd, nc, figsize=(4.5 * nc + 1, 3.2 * nd + 0.6), squeeze=False, constrained_layout=True

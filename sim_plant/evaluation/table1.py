@@ -18,6 +18,7 @@ from sim_plant.evaluation import paper
 from sim_plant.evaluation.common import add_pool_options, fmt, out_dir, positive_int, write_json
 from sim_plant.evaluation.controllers import (
     PAPER_CONTROLLERS,
+    UnavailableError,
     available_controllers,
     build_config,
     check_controllers,
@@ -91,7 +92,15 @@ def build_specs(
     for cond in conditions:
         for c in controllers:
             # Fail here, once, with one line, before any run: a law or switch not in the build.
-            build_config(c, CONDITIONS[cond], where=f"table1 {cond}")
+            try:
+                build_config(c, CONDITIONS[cond], where=f"table1 {cond}")
+            except UnavailableError as e:
+                if cond != "compensation" or "not a configuration key" not in str(e):
+                    raise
+                raise UnavailableError(
+                    "fault compensation (--compensation) is not available in this build: "
+                    "the configuration has no 'fault_compensation' key"
+                ) from None
             for sc in paper.SCENARIOS:
                 for seed in seeds:
                     rec = None
