@@ -71,6 +71,8 @@ def phases(scenario: Scenario, end_s: float) -> list[tuple[str, float, float]]:
     out: list[tuple[str, float, float]] = []
     t = 0.0
     for start, stop, name in windows:
+        if start >= end_s:
+            break
         if start > t + 1e-9:
             out.append(("fault-free", t, start))
         out.append((name, max(start, t), min(stop, end_s)))

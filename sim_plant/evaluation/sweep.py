@@ -197,6 +197,8 @@ def run_sweep(
     if done and todo:
         print(f"sweep: resuming, {len(done)} runs done, {len(todo)} to go")
     with results_path.open("a") as f:
+        if results_path.stat().st_size and not results_path.read_bytes().endswith(b"\n"):
+            f.write("\n")  # a torn last line (a run killed mid-write) stays on its own line
 
         def write(i: int, r: dict[str, Any]) -> None:
             row = {

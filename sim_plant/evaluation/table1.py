@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -227,17 +228,19 @@ def _paper_row(err: str, c: str) -> str:
 def format_timing(run: PoolRun, n_controllers: int) -> str:
     t = run.timing()
     per_run = t["run_wall_mean_s"]
-    full = 4 * 5 * per_run / max(1, t["workers"])
+    through = t["wall_s"] / max(1, t["runs"])  # wall per run through the whole pool
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     lines = [
         f"{t['runs']} runs on {t['workers']} worker(s) in {t['wall_s']:.1f} s wall: "
-        f"{t['simulated_s']:.0f} s simulated, simulated-to-wall ratio {t['sim_to_wall']:.1f}",
+        f"{t['simulated_s']:.0f} s simulated, simulated-to-wall ratio {t['sim_to_wall']:.1f} "
+        f"(load average {load:.1f} on {os.cpu_count()} cores at the end)",
         f"one run takes {per_run:.2f} s wall on average (max {t['run_wall_max_s']:.2f} s)",
     ]
     if n_controllers < 4:
         lines.append(
-            f"extrapolated one seed of the whole 4 x 5 table: 20 runs x {per_run:.2f} s / "
-            f"{t['workers']} worker(s) = {full:.0f} s (if the other laws cost what this one "
-            "does; the MPC one will cost more)"
+            f"extrapolated one seed of the whole 4 x 5 table: 20 runs x {through:.2f} s wall "
+            f"per run through the pool = {20 * through:.0f} s (if the other laws cost what "
+            "this one does)"
         )
     return "\n".join(lines)
 
