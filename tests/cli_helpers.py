@@ -13,6 +13,7 @@ MODULES = {
     "afc-sim-plant": "sim_plant.cli",
     "afc-supervisor": "afc_embedded.cli.supervisor",
     "afc-demo": "afc_embedded.cli.demo",
+    "afc-eval": "sim_plant.evaluation.cli",
 }
 
 

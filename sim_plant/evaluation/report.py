@@ -152,8 +152,8 @@ def compare(t1: dict[str, Any]) -> list[str]:
     if widths and max(widths) < 1e-12:
         out.append(
             "- **seeds**: every 95 % interval has zero width. The seed changes only the plant's "
-            "sensor noise (gyro noise, random encoder faults), and the laws in this build do "
-            "not read the gyro, so each run is the same to the last digit. The interval is "
+            "sensor noise (gyro noise, random encoder faults), and these runs do not depend "
+            "on it, so each run is the same to the last digit. The interval is "
             "reported as measured, not widened."
         )
     return out
@@ -171,8 +171,8 @@ Why the figures differ from the paper's:
   of 0.60 m, with DC motors, a gearbox and the chair's inertia; the paper does not give its
   robot's model. The bump here follows the motor shaft (up to 1.5 cm once per shaft turn),
   a fast periodic disturbance that averages out over a turn; a flat tyre is a steady radius
-  loss, which integrates into a heading drift. That is why the flats cost more than the bumps
-  here, the opposite of the paper's table.
+  loss, which integrates into a heading drift: compare the bumps-against-flats ratio above
+  with the paper's.
 - **The paper's faulted x_e columns look like a controller-independent offset** (faulted minus
   fault-free is the same for three controllers to four decimals). This project does not try
   to reproduce that: its numbers are what the closed loop gives.
