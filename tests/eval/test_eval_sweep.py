@@ -29,7 +29,8 @@ def metrics(summary: dict[str, Any]) -> list[tuple[float, float]]:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    return run_sweep(tmp_path_factory.mktemp("ref"), GRID, jobs=1, progress=False)
+    # The local process pool (two workers), as `afc-eval sweep` runs by default.
+    return run_sweep(tmp_path_factory.mktemp("ref"), GRID, jobs=2, progress=False)
 
 
 def test_reference_sweep_is_sane(reference: dict[str, Any]) -> None:
