@@ -147,6 +147,11 @@ def run_cascade(
             va="bottom",
             fontsize=8,
         )
+    ax.set_title(
+        f"cascaded faults ({scenario}, seed {seed}): position error vs ground truth",
+        fontsize=10,
+        pad=14,
+    )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("Euclidean position error [m]")
     ax.grid(True, alpha=0.3)
