@@ -61,3 +61,15 @@ def test_compensation_missing_is_one_line(
     err = capsys.readouterr().err
     assert "fault compensation (--compensation) is not available in this build" in err
     assert not (tmp_path / "table1.csv").exists()
+
+
+def test_the_controller_package_never_imports_the_evaluation() -> None:
+    # What runs on the chair must not depend on the simulator-side evaluation.
+    root = Path(__file__).resolve().parents[2] / "afc_embedded"
+    offenders = [
+        str(p.relative_to(root))
+        for p in root.rglob("*.py")
+        if "sim_plant.evaluation" in p.read_text(encoding="utf-8")
+    ]
+    assert offenders == []
+    assert any(root.rglob("controller_node.py"))  # the walk really saw the package
