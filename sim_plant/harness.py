@@ -29,6 +29,7 @@ from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.drives import build_plant
 from sim_plant.node import PlantNode
+from sim_plant.recording import BusRecorder
 from sim_plant.scenario import load_scenario
 from sim_plant.switch_report import law_report
 
@@ -48,6 +49,8 @@ class LoopOptions:
     plant_params: model.ChairParams = field(default_factory=model.ChairParams)
     # Live law switches the supervisor asks for: (seconds, ControllerSelect value).
     switches: tuple[tuple[float, int], ...] = ()
+    # A CAN log file (.blf, .asc, ...) to record the whole bus to (sim_plant/recording.py).
+    record: str | None = None
 
 
 @dataclass
@@ -110,6 +113,10 @@ class ClosedLoop:
                 self.scorer.scheduler,
             ],
         )
+        self.recorder: BusRecorder | None = None
+        if opts.record:
+            self.recorder = BusRecorder(opts.record, self.clock)
+            self.controller.frame_tap = self.recorder.tap
 
     def finished(self) -> bool:
         lc = self.controller.lifecycle
@@ -136,6 +143,8 @@ class ClosedLoop:
             )
         finally:
             self.controller.shutdown()
+            if self.recorder is not None:
+                self.recorder.close()
         wall = time.perf_counter() - w0
         return LoopResult(self.report((self.clock.now_ns() - t0) / 1e9, wall), wall)
 
@@ -173,5 +182,7 @@ class ClosedLoop:
         }
 
     def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
         for b in self.buses:
             b.shutdown()
