@@ -41,7 +41,7 @@ Writes ablation.md and ablation.json.
 ABLATIONS: dict[str, Mapping[str, Any]] = {
     "full": {},
     "no-variable-structure": {"antifragile": {"variable_structure": False}},
-    "no-singular-perturbation": {"antifragile": {"singular_perturbation": False}},
+    "no-singular-perturbation": {"antifragile": {"singular_perturbation_pid": False}},
     "no-curvature-regime": {"antifragile": {"curvature_regime": False}},
 }
 
