@@ -20,8 +20,8 @@ from afc_embedded.control.types import Pose
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
-from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 from sim_plant import model
 from sim_plant.node import CONSUMED, PlantNode
 from sim_plant.scenario import builtin_names, load_scenario
@@ -84,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (default: until Ctrl-C)",
     )
+    add_time_scale_argument(p)
     p.add_argument("--log", metavar="FILE", help="log every frame the node receives (can.Logger)")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -116,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         faults = scenario.fault_set(params)
         start = parse_start(args.start)
         kw = bus_kwargs(args)
+        check_time_scale(args.time_scale, kw)
         frame_log = FrameLog(args.log) if args.log else None
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
@@ -126,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, codec.receive_filters(CONSUMED))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
-    clock = MonotonicClock()
+    clock = clock_for(args.time_scale)
     node = PlantNode(
         bus,
         codec,
@@ -138,7 +140,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     if frame_log:
         node.frame_tap = frame_log.tap()
-    log.info("%s on %s: scenario %s, seed %d", PROG, describe(kw), args.scenario, seed)
+    log.info(
+        "%s on %s: scenario %s, seed %d, time scale %g",
+        PROG,
+        describe(kw),
+        args.scenario,
+        seed,
+        args.time_scale,
+    )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)

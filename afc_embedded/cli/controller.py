@@ -22,10 +22,10 @@ from afc_embedded.config import CONTROLLERS, ControllerConfig, RateConfig, load_
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
-from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
 from afc_embedded.runtime.lifecycle import NodeState
 from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 
 PROG = "afc-controller"
@@ -98,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (default: run until Ctrl-C)",
     )
+    add_time_scale_argument(r)
     r.add_argument(
         "--log",
         metavar="FILE",
@@ -145,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         provider = TrajectoryProvider(cfg)
         kw = bus_kwargs(args)
+        check_time_scale(args.time_scale, kw)
         frame_log = FrameLog(args.log) if args.log else None
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
@@ -154,18 +156,26 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, codec.receive_filters(CONSUMED))
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
-    clock = MonotonicClock()
+    clock = clock_for(args.time_scale)
+    if args.time_scale != 1.0:
+        log.warning(
+            "time scale %g: running %g times slower than real time (a testing aid, never "
+            "for a real chair)",
+            args.time_scale,
+            args.time_scale,
+        )
     node = ControllerNode(bus, codec, cfg, clock, provider)
     if frame_log:
         node.frame_tap = frame_log.tap()
     log.info(
-        "%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer",
+        "%s on %s: %s, %s, %.0f Hz control / %.0f Hz outer, time scale %g",
         PROG,
         describe(kw),
         cfg.controller,
         cfg.trajectory,
         1 / cfg.rates.control_period_s,
         1 / cfg.rates.outer_period_s,
+        args.time_scale,
     )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
@@ -180,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{PROG}: {node.counters.ticks} ticks, mean period {st.period_mean_s * 1e3:.3f} ms, "
         f"overruns {node.scheduler.overruns()}, frames sent {node.counters.frames_sent}, "
         f"received {node.counters.frames_received}, E2E errors {codec.e2e_error_count()}, "
-        f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name})",
+        f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name}), "
+        f"time scale {args.time_scale:g}",
         file=sys.stderr,
     )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME

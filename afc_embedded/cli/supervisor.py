@@ -22,13 +22,13 @@ from afc_embedded.cli.common import (
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, open_bus
-from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.scheduler import Executor
 from afc_embedded.runtime.supervisor_node import (
     TRAJECTORY_SELECT,
     SupervisorNode,
     SupervisorScript,
 )
+from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 
 PROG = "afc-supervisor"
 
@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
         "counter cycle. With 'kernel' a hung (not dead) process keeps a valid stream "
         "alive, so it is for bring-up and tests, never for a real HMI module",
     )
+    add_time_scale_argument(p)
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -93,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         codec = WheelchairCodec.from_dbc(args.dbc)
         kw = bus_kwargs(args)
+        check_time_scale(args.time_scale, kw)
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
     script = SupervisorScript(
@@ -104,9 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, [])
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
-    clock = MonotonicClock()
+    clock = clock_for(args.time_scale)
     kernel = args.periodic == "kernel"
-    node = SupervisorNode(bus, codec, script, kernel_periodic=kernel)
+    node = SupervisorNode(bus, codec, script, kernel_periodic=kernel, time_scale=args.time_scale)
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)

@@ -1,4 +1,4 @@
-"""Clocks: a monotonic real-time clock and a simulated clock with the same interface.
+"""Clocks: a monotonic real-time clock, a slowed-down one (testing aid), and a simulated clock.
 
 Nodes never read time themselves: they are given a clock, so the same node code runs
 paced by the wall (real time) or jumped from deadline to deadline (lock-step).
@@ -6,7 +6,9 @@ paced by the wall (real time) or jumped from deadline to deadline (lock-step).
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -51,3 +53,39 @@ class SimulatedClock:
         if dt_ns < 0:
             raise ValueError(f"SimulatedClock.advance: dt_ns must be >= 0, got {dt_ns}")
         self._t_ns += dt_ns
+
+
+class ScaledClock:
+    """Real time slowed down K times: node time advances 1 s per K s of monotonic time.
+
+    A testing aid for emulators and slow boards, never for a real chair. Every period,
+    watchdog, timeout, ramp and integration step a node derives from its clock stretches by
+    K in wall time, and every decision the node makes in node time stays the same. Node
+    time starts at the monotonic time of construction, so the two agree at the start.
+    ``wall_ns`` and ``sleep`` are the real time source and sleep (tests pass fakes).
+    """
+
+    def __init__(
+        self,
+        scale: float,
+        wall_ns: Callable[[], int] = time.monotonic_ns,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        if not (math.isfinite(scale) and scale >= 1.0):
+            raise ValueError(f"ScaledClock: scale must be a finite number >= 1, got {scale!r}")
+        self.scale = float(scale)
+        self._wall_ns = wall_ns
+        self._sleep = sleep
+        self._origin_ns = wall_ns()
+
+    def now_ns(self) -> int:
+        return self._origin_ns + int((self._wall_ns() - self._origin_ns) / self.scale)
+
+    def wall_at(self, node_ns: int) -> int:
+        """The monotonic (wall) time at which this clock reads ``node_ns``."""
+        return self._origin_ns + math.ceil((node_ns - self._origin_ns) * self.scale)
+
+    def sleep_until(self, deadline_ns: int) -> None:
+        remaining = self.wall_at(deadline_ns) - self._wall_ns()
+        if remaining > 0:
+            self._sleep(remaining / 1e9)

@@ -45,6 +45,7 @@ class SupervisorNode:
         codec: WheelchairCodec,
         script: SupervisorScript,
         kernel_periodic: bool = False,
+        time_scale: float = 1.0,
     ) -> None:
         self.bus = bus
         self.codec = codec
@@ -56,6 +57,9 @@ class SupervisorNode:
         # Kernel-timed sending (SocketCAN broadcast manager): the node hands the kernel the
         # 16 frames of one E2E counter cycle and only touches them when the request changes.
         self.kernel_periodic = kernel_periodic
+        # The kernel times those frames by the wall clock, not by this node's clock: under
+        # --time-scale K (a ScaledClock) its period is stretched by K here, like the rest.
+        self.time_scale = time_scale
         self._task: can.broadcastmanager.CyclicSendTaskABC | None = None
         self._content: tuple[int, int, int] | None = None
         period = int(codec.cycle_time_s("DriveCommand") * 1e9)
@@ -101,7 +105,7 @@ class SupervisorNode:
         frames = self.counter_cycle(content)
         try:
             if self._task is None:
-                period = self.codec.cycle_time_s("DriveCommand")
+                period = self.codec.cycle_time_s("DriveCommand") * self.time_scale
                 self._task = self.bus.send_periodic(frames, period)
             else:
                 # An update without SETTIMER: the kernel keeps its place in the sequence, so
