@@ -75,3 +75,14 @@ def can_utils_session() -> Iterator[None]:
             pytest.fail(f"AFC_REQUIRE_SOCKETCAN=1 but {why}")
         pytest.skip(why)
     yield
+
+
+@pytest.fixture(scope="session")
+def time_scale() -> float:
+    """The tier's time scale K, measured here (in the VM) before any node starts: see
+    ``tests/socketcan/calibrate.py``. Printed, so CI's output shows it."""
+    from tests.socketcan.calibrate import calibrate
+
+    cal = calibrate(VCAN)
+    print(f"\n{cal.line()}", flush=True)
+    return cal.k

@@ -31,16 +31,16 @@ Two scenarios, each run once by a module-scoped fixture, each judged by several 
     goes to SAFE_STOP; a re-arm without data does nothing; a restarted plant (at the pose where
     the chair stopped) with the run switch still held does nothing; a re-arm then drives.
 
-Timing in the VM (QEMU/TCG, 2 vCPUs, Python 13-16x slower than on the host): the nodes run at the
-DBC rates (100 Hz control; MotorCommand, WheelEncoders, ImuYawRate, SimTruth every 10 ms), but
-with VM-tolerant safety timing, set through the normal configuration interfaces only:
-``tests/socketcan/vm-controller.toml`` (encoder and gyro watchdogs 0.4 s instead of 0.03 s,
-DriveCommand watchdog 0.5 s instead of 0.1 s, E2E MaxDeltaCounter 14 instead of 2, overrun
-budget 100 instead of 3: all within the
-ranges ``afc_embedded/config.py`` validates) and ``afc-sim-plant --command-timeout 0.3`` (instead
-of 0.05 s). The bounds below follow from those values (a gap in a watched stream must stay
-below its watchdog, else the node would have stopped); where the VM cannot hold a DBC figure
-(the 10 ms user-space streams) the figures are printed and the bound says what it relies on.
+Timing in the VM (QEMU/TCG, 2 vCPUs, Python 13-16x slower than on the host): the nodes run the
+DEFAULT configuration (no ``--config``, the plant's default ``--command-timeout``), all slowed
+down by the same time scale K (``--time-scale K``; the kernel-timed DriveCommand too). K is
+measured in the VM before the nodes start (``tests/socketcan/calibrate.py``, the session
+fixture ``time_scale``: each node may need at most 40 % of a vCPU) and printed. Every
+expectation below is the documented default stated literally, times K: encoder and gyro
+watchdogs 30 ms x K, DriveCommand watchdog 100 ms x K, the plant's command timeout 50 ms x K
+(then latched until a BRAKE), overrun budget 3 activations, E2E MaxDeltaCounter 2, the DBC
+cycle times x K. Latencies measured from the candump recording get a stated slack of
+``SLACK_S`` (0.3 s of wall time, not scaled: the VM's scheduling, not the nodes' timing).
 Every measured figure is printed (run with ``-s``); set ``AFC_VCAN_ARTIFACTS=DIR`` to keep the
 recordings, node logs and a JSON report there.
 """
@@ -75,10 +75,8 @@ from tests.socketcan.vcan_runner import (
     MODE_BRAKE,
     MODE_VOLTAGE,
     NODE_START_TIMEOUT_S,
-    PLANT_COMMAND_TIMEOUT_S,
     REPO,
     STATE_TIMEOUT_STOP,
-    VM_CONFIG,
     Frame,
     Rig,
     bcm_ops,
@@ -91,7 +89,6 @@ from tests.socketcan.vcan_runner import (
     motor_modes,
     of_id,
     parse_candump_log,
-    parse_candump_t,
     periods,
     proc_net_can,
     raw,
@@ -114,12 +111,17 @@ CYCLIC = (
     "ControllerStatus",
     "TrackingState",
 )
-SAFETY = {  # vm-controller.toml, and the plant's --command-timeout
-    "encoder_timeout_s": 0.40,
-    "gyro_timeout_s": 0.40,
-    "drive_timeout_s": 0.50,
+# The documented defaults (README "Safety behaviour", docs/safety.md), in node time: the
+# tier runs the default configuration, so in wall time each is x K.
+SAFETY = {
+    "encoder_timeout_s": 0.030,
+    "gyro_timeout_s": 0.030,
+    "drive_timeout_s": 0.100,
 }
-MAX_DELTA_COUNTER = 14  # vm-controller.toml: safety.e2e_max_delta_counter
+PLANT_COMMAND_TIMEOUT_S = 0.050  # afc-sim-plant's default --command-timeout
+OVERRUN_BUDGET = 3
+MAX_DELTA_COUNTER = 2  # safety.e2e_max_delta_counter
+SLACK_S = 0.3  # wall-time slack of latencies measured in the VM (scheduling, not scaled)
 FLOOD_ID, FLOOD_N = 0x7A0, 2000
 TRAJECTORY_S = 64.3 + 2.0  # ARTEMIC plus the controller's end hold
 
@@ -161,8 +163,8 @@ def _print_figures() -> Iterator[None]:
 # =========================================================================== scenario 1
 def _counts(rig: Rig, since: float) -> tuple[int, int]:
     """(ControllerStatus.E2EErrors, PlantStatus.CommandErrors) from status frames sent after
-    `since` plus two status periods (the frames were drained by then)."""
-    after = since + 0.25
+    `since` plus two status periods and a half (x K: the frames were drained by then)."""
+    after = since + rig.s(0.25)
     rig.wait_ctl(NodeState.DISARMED, 30.0, since=after)
     p = rig.wait_plant(lambda _p: True, 30.0, since=after, what="a status frame")
     c = rig.mon.last_ctl(after)
@@ -255,11 +257,14 @@ def _inject(rig: Rig) -> dict[str, Any]:
 
 
 @pytest.fixture(scope="module")
-def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> dict[str, Any]:
+def circuit(
+    tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
+) -> dict[str, Any]:
     out = _out_dir(tmp_path_factory, "circuit")
-    r: dict[str, Any] = {"out": str(out)}
+    r: dict[str, Any] = {"out": str(out), "k": time_scale}
+    FIGURES["time_scale"] = time_scale
     t_begin = time.monotonic()
-    with Rig(out) as rig:
+    with Rig(out, time_scale) as rig:
         rig.start_plant()
         rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
@@ -272,7 +277,7 @@ def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S, since=rig.marks["inject end"])
         t_run = rig.mark("running")
         r["bcm_ops"] = bcm_ops()
-        rig.mon.settle(15.0)
+        rig.mon.settle(rig.s(15.0))
         rig.mark("flood start")
         flood = subprocess.run(
             ["cangen", rig.channel, "-I", f"{FLOOD_ID:X}", "-g", "1", "-n", str(FLOOD_N)],
@@ -283,7 +288,7 @@ def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -
         )
         rig.mark("flood end")
         r["cangen_rc"], r["cangen_err"] = flood.returncode, flood.stderr[-500:]
-        rig.mon.settle(10.0)
+        rig.mon.settle(rig.s(10.0))
         top = subprocess.run(
             ["top", "-b", "-n", "1", "-w", "160"],
             capture_output=True,
@@ -297,7 +302,7 @@ def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -
             s = rig.mon.last_ctl(t_run)
             return s is not None and s.state is not NodeState.RUNNING
 
-        rig.mon.wait(done, TRAJECTORY_S + 120.0)
+        rig.mon.wait(done, rig.s(TRAJECTORY_S) + 120.0)
         rig.mark("stopped")
         rig.mon.settle(1.0)
         last = rig.mon.last_ctl()
@@ -315,7 +320,6 @@ def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -
     r["scenario_wall_s"] = round(time.monotonic() - t_begin, 1)
     frames = parse_candump_log(rig.log_path)
     r["frames"] = frames
-    r["frames_t"] = parse_candump_t(rig.t_path)
     refs = of_id(frames, ID_REF)
     if refs:
         r["tracking_window"] = (refs[0].ts, refs[-1].ts)
@@ -325,14 +329,26 @@ def circuit(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -
         r["periods_flood"] = periods(
             frames, ("MotorCommand", "WheelEncoders"), m["flood start"], m["flood end"] + 0.5
         )
+        r["periods"] = {n: _node_ms(st, time_scale) for n, st in r["periods"].items()}
+        r["periods_flood"] = {n: _node_ms(st, time_scale) for n, st in r["periods_flood"].items()}
     _report_circuit(r)
-    _keep(out, {k: v for k, v in r.items() if k not in ("frames", "frames_t")})
+    _keep(out, {k: v for k, v in r.items() if k != "frames"})
     return r
+
+
+def _node_ms(st: dict[str, Any], k: float) -> dict[str, Any]:
+    """Period figures (wall ms, from candump) with their node-time equivalents (/ K)."""
+    out = dict(st)
+    for key in ("mean_ms", "std_ms", "min_ms", "p99_ms", "worst_gap_ms"):
+        if key in st:
+            out[f"node_{key}"] = st[key] / k
+    return out
 
 
 def _report_circuit(r: dict[str, Any]) -> None:
     say(
-        f"\n--- circuit scenario: {r['scenario_wall_s']} s wall, nodes up after {r['nodes_up_s']} s"
+        f"\n--- circuit scenario (time scale K = {r['k']:g}): {r['scenario_wall_s']} s wall, "
+        f"nodes up after {r['nodes_up_s']} s"
     )
     sc = r.get("score", {})
     if sc:
@@ -351,8 +367,9 @@ def _report_circuit(r: dict[str, Any]) -> None:
         )
     say(f"final controller state {r['final_state']}, overruns {r['overruns_at_end']}")
     say(f"CPU seconds per process: {r['cpu_s']}\ntop while RUNNING:\n{r.get('top', '')}")
+    say("frame periods below in wall ms (x K); 'node' figures are / K")
     for name, st in r.get("periods", {}).items():
-        say(f"period {name:16s} {gap_summary(st)}")
+        say(f"period {name:16s} {gap_summary(st)}; node mean {st.get('node_mean_ms', 0):.2f} ms")
     for name, st in r.get("periods_flood", {}).items():
         say(f"during the flood: {name:16s} {gap_summary(st)}")
     for k, v in r["injection"].items():
@@ -403,9 +420,10 @@ def test_circuit_runs_in_real_time_and_tracks(circuit: dict[str, Any]) -> None:
     states = {s for _, s, _ in ctl_states(circuit["frames"])}
     assert "SAFE_STOP" not in states and "FAULT" not in states
     sc = circuit["score"]
+    k = circuit["k"]
     t0, t1 = circuit["tracking_window"]
-    assert sc["ref_time_end_s"] >= 64.3
-    assert 64.3 <= t1 - t0 <= 64.3 + 2.0 + 1.0
+    assert sc["ref_time_end_s"] >= 64.3  # node time (RefTime)
+    assert 64.3 * k <= t1 - t0 <= (64.3 + 2.0 + 1.0) * k  # wall time: K times slower
     assert sc["samples"] >= 0.5 * 66.3 / 0.010
     # Scored from SimTruth. The chair follows the circuit's path and ends where it ends:
     assert sc["path_rms_m"] <= 0.10, sc
@@ -428,30 +446,29 @@ def test_circuit_runs_in_real_time_and_tracks(circuit: dict[str, Any]) -> None:
 
 def test_frame_periods_vs_dbc(circuit: dict[str, Any]) -> None:
     p = circuit["periods"]
-    t = circuit["frames_t"]
-    # candump -t a and candump -L saw the same traffic.
-    assert abs(len(t) - len(circuit["frames"])) <= 5, (len(t), len(circuit["frames"]))
-    # Kernel-timed (broadcast manager): DriveCommand holds its 20 ms within 10 % (the BCM
-    # re-arms its timer on expiry; under TCG each expiry comes a little late: +0.3 ms at 10 ms
-    # in the idle VM, about +0.9 ms at 20 ms with the nodes running).
+    k = circuit["k"]
+    # Wall-time periods from candump: the DBC cycle times x K.
+    # Kernel-timed (broadcast manager, its period x K): DriveCommand holds 20 ms x K within
+    # 10 % (the BCM re-arms its timer on expiry; under TCG each expiry comes a little late).
     d = p["DriveCommand"]
-    assert abs(d["mean_ms"] - 20.0) <= 2.0, d
-    assert d["worst_gap_ms"] < 1e3 * SAFETY["drive_timeout_s"], d
-    # User-space streams: no gap ever reached the watchdog that watches it (else the node
-    # would have stopped, as it must), and the slower status frames keep their DBC mean.
+    assert abs(d["mean_ms"] - 20.0 * k) <= 2.0 * k, d
+    assert d["worst_gap_ms"] < 1e3 * SAFETY["drive_timeout_s"] * k, d
+    # User-space streams: no gap ever reached the default watchdog that watches it, x K
+    # (else the node would have stopped, as it must), and the slower status frames keep
+    # their DBC mean x K.
     for name in ("WheelEncoders", "ImuYawRate"):
-        assert p[name]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"], (name, p[name])
-    assert p["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S, p["MotorCommand"]
+        assert p[name]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"] * k, (name, p[name])
+    assert p["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S * k, p["MotorCommand"]
     for name in ("ControllerStatus", "PlantStatus"):
-        assert abs(p[name]["mean_ms"] - 100.0) <= 10.0, (name, p[name])
-    assert abs(p["TrackingState"]["mean_ms"] - 50.0) <= 5.0, p["TrackingState"]
+        assert abs(p[name]["mean_ms"] - 100.0 * k) <= 10.0 * k, (name, p[name])
+    assert abs(p["TrackingState"]["mean_ms"] - 50.0 * k) <= 5.0 * k, p["TrackingState"]
     # The 10 ms streams: a node that cannot start an activation in time loses it (counted as
-    # an overrun, ControllerStatus.Overruns) and stays on its 10 ms grid, so it never sends
-    # faster than the DBC cycle on average; how much slower is the VM's figure, printed.
+    # an overrun, ControllerStatus.Overruns) and stays on its 10 ms x K grid, so it never
+    # sends faster than the DBC cycle on average; how much slower is the VM's figure.
     lost = {}
     for name in ("MotorCommand", "WheelEncoders", "ImuYawRate", "SimTruth", "ReferenceState"):
-        assert p[name]["mean_ms"] >= 10.0 - 0.2, (name, p[name])
-        lost[name] = round(1.0 - 10.0 / p[name]["mean_ms"], 3)
+        assert p[name]["mean_ms"] >= (10.0 - 0.2) * k, (name, p[name])
+        lost[name] = round(1.0 - 10.0 * k / p[name]["mean_ms"], 3)
     say(f"\nshare of 10 ms activations lost in the VM: {lost}")
     FIGURES["lost_activation_share"] = lost
 
@@ -529,14 +546,14 @@ def test_injected_frames_are_rejected_counted_and_never_move_the_chair(
         "MotorCommand wrong CRC": (0, 5),
         "MotorCommand wrong length": (0, 3),
     }
-    m, frames = circuit["marks"], circuit["frames"]
+    m, frames, k = circuit["marks"], circuit["frames"], circuit["k"]
     # The plant's counters (the controller's +1 MotorCommand counter) are exact; the
     # controller's may in addition count what a late plant caused (late_sensor_frames).
     prev_t = m["inject start"]
     for name, (e2e, cmd) in exact.items():
         t = m[f"sent {name}"]
         # up to the status frame the delta was read from (_counts: +0.25 s, +2 periods)
-        late = late_sensor_frames(frames, prev_t, t + 0.45, MAX_DELTA_COUNTER)
+        late = late_sensor_frames(frames, prev_t, t + 0.45 * k, MAX_DELTA_COUNTER, 0.010 * k)
         prev_t = t
         got = (inj[name]["controller_e2e_delta"], inj[name]["plant_command_errors_delta"])
         assert got[1] == cmd, (name, got)
@@ -546,7 +563,7 @@ def test_injected_frames_are_rejected_counted_and_never_move_the_chair(
     assert 1 <= rep["plant_command_errors_delta"] <= 6, rep
     # While the forged frames came: the controller never armed and only braked, the plant's
     # driver never left BRAKED, and the chair did not move by one SimTruth LSB (10 um).
-    t0, t1 = m["inject start"], m["inject end"] + 0.5
+    t0, t1 = m["inject start"], m["inject end"] + 0.5 * k
     assert {s for _, s, _ in ctl_states(frames, t0, t1)} == {"DISARMED"}
     forged = frozenset(f for step in inj.values() if isinstance(step, dict) for f in step["frames"])
     assert set(motor_modes(frames, t0, t1, exclude=forged)) == {MODE_BRAKE}
@@ -555,34 +572,34 @@ def test_injected_frames_are_rejected_counted_and_never_move_the_chair(
     # The E2E counter cycle the kernel sends afterwards follows the seed in sequence: not one
     # more rejected frame during the whole run.
     after = circuit["e2e_after_inject"]
-    late = late_sensor_frames(frames, m["inject end"], math.inf, MAX_DELTA_COUNTER)
+    late = late_sensor_frames(frames, m["inject end"], math.inf, MAX_DELTA_COUNTER, 0.010 * k)
     say(f"\nsensor frames later than the E2E window after the injection: {late}")
     FIGURES["late_sensor_frames_after_injection"] = late
     assert 12 <= after <= 12 + late_sensor_frames(frames, m["inject start"], m["inject end"],
-                                                  MAX_DELTA_COUNTER)  # fmt: skip
+                                                  MAX_DELTA_COUNTER, 0.010 * k)  # fmt: skip
     assert after <= circuit["e2e_at_end"] <= after + late
 
 
 def test_cangen_flood_does_not_stop_the_loop(circuit: dict[str, Any]) -> None:
     assert circuit["cangen_rc"] == 0, circuit["cangen_err"]
-    m, frames = circuit["marks"], circuit["frames"]
+    m, frames, k = circuit["marks"], circuit["frames"], circuit["k"]
     flood = of_id(frames, FLOOD_ID)
     assert len(flood) == FLOOD_N
     t0, t1 = flood[0].ts, flood[-1].ts
     say(f"\ncangen flood: {FLOOD_N} frames in {t1 - t0:.2f} s")
     FIGURES["flood_s"] = round(t1 - t0, 2)
     # The controller kept RUNNING through it and the plant kept getting commands.
-    assert {s for _, s, _ in ctl_states(frames, t0, t1 + 0.5)} == {"RUNNING"}
+    assert {s for _, s, _ in ctl_states(frames, t0, t1 + 0.5 * k)} == {"RUNNING"}
     assert set(motor_modes(frames, t0, t1)) == {MODE_VOLTAGE}
     fp = circuit["periods_flood"]
-    assert fp["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S, fp
-    assert fp["WheelEncoders"]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"], fp
+    assert fp["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S * k, fp
+    assert fp["WheelEncoders"]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"] * k, fp
     assert m["flood end"] < m["stopped"]
 
 
 # =========================================================================== scenario 2
 def _drive(rig: Rig, seconds: float) -> None:
-    rig.mon.settle(seconds)
+    rig.mon.settle(rig.s(seconds))
     s = rig.mon.last_ctl()
     assert s is not None and s.state is NodeState.RUNNING, f"not RUNNING: {s}\n{rig.tails()}"
 
@@ -597,11 +614,13 @@ def _rearm(rig: Rig, tag: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def kills(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> dict[str, Any]:
+def kills(
+    tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
+) -> dict[str, Any]:
     out = _out_dir(tmp_path_factory, "kills")
-    r: dict[str, Any] = {"out": str(out)}
+    r: dict[str, Any] = {"out": str(out), "k": time_scale}
     t_begin = time.monotonic()
-    with Rig(out) as rig:
+    with Rig(out, time_scale) as rig:
         rig.start_plant()
         ctl = rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
@@ -612,14 +631,17 @@ def kills(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> 
         # (e) kill -9 of the controller while it drives.
         t_kill = rig.kill9(ctl)
         rig.wait_plant(
-            lambda p: p.driver_state == STATE_TIMEOUT_STOP, 10.0, t_kill, "COMMAND_TIMEOUT_STOP"
+            lambda p: p.driver_state == STATE_TIMEOUT_STOP,
+            rig.s(10.0),
+            t_kill,
+            "COMMAND_TIMEOUT_STOP",
         )
-        rig.mon.settle(2.5)  # the chair coasts to a stop under the driver's brake
+        rig.mon.settle(rig.s(2.5))  # the chair coasts to a stop under the driver's brake
         rig.mon.new_sender("ControllerStatus")
         ctl2 = rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S, since=ctl2.started)
         rig.mark("controller#2 disarmed")
-        rig.mon.settle(4.0)  # the run switch is still held: it must not arm
+        rig.mon.settle(rig.s(4.0))  # the run switch is still held: it must not arm
         rig.mark("controller#2 held")
         _rearm(rig, "1")
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S, since=rig.marks["rearm 1"])
@@ -629,14 +651,14 @@ def kills(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> 
         # (f) kill -9 of the plant while the chair drives.
         plant = rig.live("afc-sim-plant")[0]
         t_kill = rig.kill9(plant)
-        rig.wait_ctl(NodeState.SAFE_STOP, 10.0, since=t_kill)
+        rig.wait_ctl(NodeState.SAFE_STOP, rig.s(10.0), since=t_kill)
         rig.mark("plant dead: safe stop")
         # A re-arm without data: release and press, with the plant still dead.
         _rearm(rig, "2 (plant dead)")
         sup = rig.live("afc-supervisor")[-1]
         ok = rig.mon.wait(_supervisor_streaming, NODE_START_TIMEOUT_S)
         r["rearm_without_data_supervisor_up"] = ok
-        rig.mon.settle(2.0 + 1.0)  # past --arm-after: released, then pressed
+        rig.mon.settle(rig.s(2.0 + 1.0))  # past --arm-after: released, then pressed
         rig.mark("rearm without data done")
         rest = truth_pose(next(f for f in reversed(rig.recorded()) if f.can_id == ID_TRUTH))
         r["rest_pose"] = rest
@@ -644,12 +666,12 @@ def kills(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> 
         plant2 = rig.start_plant(start=rest)
         rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, plant2.started, "a status frame")
         rig.mark("plant#2 up")
-        rig.mon.settle(4.0)  # valid data again, the run switch still held: SAFE_STOP stays
+        rig.mon.settle(rig.s(4.0))  # valid data again, the run switch still held: SAFE_STOP stays
         rig.mark("plant#2 held")
         _rearm(rig, "3")
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S, since=rig.marks["rearm 3"])
         rig.mark("disarmed after rearm 3")
-        rig.wait_ctl(NodeState.RUNNING, 30.0, since=rig.marks["rearm 3"])
+        rig.wait_ctl(NodeState.RUNNING, rig.s(30.0), since=rig.marks["rearm 3"])
         rig.mark("running after rearm 3")
         _drive(rig, 5.0)
         rig.mark("end")
@@ -663,7 +685,7 @@ def kills(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> 
     r["scenario_wall_s"] = round(time.monotonic() - t_begin, 1)
     frames = parse_candump_log(rig.log_path)
     r["frames"] = frames
-    _analyse_kills(r, frames)
+    _analyse_kills(r, frames, time_scale)
     _keep(out, {k: v for k, v in r.items() if k != "frames"})
     return r
 
@@ -673,7 +695,7 @@ def _supervisor_streaming() -> bool:
     return any("[16]" in t for t in bcm_ops().values())
 
 
-def _analyse_kills(r: dict[str, Any], frames: list[Frame]) -> None:
+def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     m = r["marks"]
     a: dict[str, Any] = {}
     # (e) from the controller's last MotorCommand to the plant's timeout stop and standstill.
@@ -697,7 +719,7 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame]) -> None:
     a["ctl2_states_held"] = sorted({s for _, s, _ in ctl_states(frames, t0, t1)})
     a["ctl2_modes_held"] = sorted(set(motor_modes(frames, t0, t1)))
     a["ctl2_motor_commands_held"] = len(of_id(frames, ID_MOTOR, t0, t1))
-    a["ctl2_displacement_held_m"] = displacement(frames, m["kill -9 afc-controller"] + 2.0, t1)
+    a["ctl2_displacement_held_m"] = displacement(frames, m["kill -9 afc-controller"] + 2.0 * k, t1)
     a["ctl2_moved_after_rearm_m"] = displacement(
         frames, m["controller#2 running"], m["kill -9 afc-sim-plant"]
     )
@@ -729,27 +751,27 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame]) -> None:
     a["plant2_first_truth"] = truth_pose(p2[0]) if p2 else None
     a["controller_status_frames_seen"] = len(of_id(frames, ID_CTL_STATUS))
     r["analysis"] = a
-    say(f"\n--- kill scenario: {r['scenario_wall_s']} s wall")
+    say(f"\n--- kill scenario (time scale K = {k:g}): {r['scenario_wall_s']} s wall")
     for key, v in a.items():
         say(f"  {key}: {v}")
     for s in r["summaries"].values():
         say(f"  {s}")
-    FIGURES["kills"] = {"wall_s": r["scenario_wall_s"], **a, "summaries": r["summaries"]}
+    FIGURES["kills"] = {"wall_s": r["scenario_wall_s"], "k": k, **a, "summaries": r["summaries"]}
 
 
 def test_controller_kill9_plant_stops_by_its_own_timeout(kills: dict[str, Any]) -> None:
-    a = kills["analysis"]
+    a, k = kills["analysis"], kills["k"]
     assert a["last_command_mode"] == MODE_VOLTAGE  # killed while driving
     assert a["speed_at_kill_mps"] > 0.05
-    assert a["last_command_after_kill_mark_s"] <= 0.1  # the kill took at once
-    # The plant brakes on its own watchdog: not before it (it counts from the drain of the
-    # last command, which is after its send), and within it plus one plant tick and one
-    # PlantStatus period (0.1 s), plus 0.3 s of VM scheduling slack.
+    assert a["last_command_after_kill_mark_s"] <= SLACK_S  # the kill took at once
+    # The plant brakes on its own default watchdog, 50 ms x K: not before it (it counts from
+    # the drain of the last command, which is after its send), and within it plus one plant
+    # tick (10 ms) and one PlantStatus period (100 ms), all x K, plus the slack.
     t = a["plant_timeout_status_after_s"]
     assert t is not None
-    assert PLANT_COMMAND_TIMEOUT_S - 0.005 <= t <= PLANT_COMMAND_TIMEOUT_S + 0.1 + 0.3 + 0.02, t
+    assert 0.050 * k - 0.005 <= t <= (0.050 + 0.010 + 0.100) * k + SLACK_S, t
     assert a["standstill_after_s"] is not None
-    assert a["standstill_after_s"] <= t + 2.0
+    assert a["standstill_after_s"] <= t + 2.0 * k
 
 
 def test_restarted_controller_does_not_move_until_rearmed(kills: dict[str, Any]) -> None:
@@ -762,15 +784,16 @@ def test_restarted_controller_does_not_move_until_rearmed(kills: dict[str, Any])
 
 
 def test_plant_kill9_controller_safe_stops(kills: dict[str, Any]) -> None:
-    a = kills["analysis"]
+    a, k = kills["analysis"], kills["k"]
     assert a["speed_at_plant_kill_mps"] > 0.05
     assert a["safe_stop_reason"] in ("ENCODER_STALE", "GYRO_STALE"), a
-    # Found by the encoder watchdog: after it, and within it plus two control ticks and
-    # 0.3 s of VM scheduling slack; the status frame (every 0.1 s) may add one period.
+    # Found by the default sensor watchdog, 30 ms x K: not before it, and within it plus two
+    # control ticks (20 ms) x K, plus the slack; the status frame (every 100 ms x K) may
+    # add one period.
     fb = a["first_brake_after_s"]
     assert fb is not None
-    assert SAFETY["encoder_timeout_s"] - 0.005 <= fb <= SAFETY["encoder_timeout_s"] + 0.32, fb
-    assert a["safe_stop_status_after_s"] <= fb + 0.1 + 0.3
+    assert 0.030 * k - 0.005 <= fb <= (0.030 + 0.020) * k + SLACK_S, fb
+    assert a["safe_stop_status_after_s"] <= fb + 0.100 * k + SLACK_S
     assert a["voltage_commands_after_first_brake"] == 0
 
 
@@ -793,13 +816,22 @@ def test_plant_restart_no_motion_until_valid_data_and_rearm(kills: dict[str, Any
     assert all(c == 0 for n, c in codes.items() if n not in ("afc-controller", "afc-sim-plant"))
 
 
-def test_vm_config_is_the_one_documented() -> None:
-    # The safety timing this module's bounds rely on is what the controller is given.
-    from afc_embedded.config import load_config
+def test_tier_runs_the_default_configuration_scaled(circuit: dict[str, Any]) -> None:
+    # The safety timing this module's bounds rely on is the documented default, and the
+    # nodes are given nothing else (no --config, no --command-timeout): only --time-scale.
+    from afc_embedded.config import ControllerConfig
+    from sim_plant.cli import build_parser
 
-    s = load_config(VM_CONFIG).safety
+    s = ControllerConfig().safety
     assert (s.encoder_timeout_s, s.gyro_timeout_s, s.drive_timeout_s) == (
         SAFETY["encoder_timeout_s"],
         SAFETY["gyro_timeout_s"],
         SAFETY["drive_timeout_s"],
     )
+    assert s.overrun_budget == OVERRUN_BUDGET
+    assert s.e2e_max_delta_counter == MAX_DELTA_COUNTER
+    assert build_parser().parse_args([]).command_timeout == PLANT_COMMAND_TIMEOUT_S
+    for name, node in circuit["nodes"].items():
+        argv = node["argv"]
+        assert "--config" not in argv and "--command-timeout" not in argv, (name, argv)
+        assert argv[argv.index("--time-scale") + 1] == f"{circuit['k']:g}", (name, argv)

@@ -37,11 +37,8 @@ from tests.integration.two_process_runner import _die_with_parent, cpu_seconds, 
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
-VM_CONFIG = HERE / "vm-controller.toml"
 CHANNEL = "vcan0"
-# The plant's own MotorCommand watchdog in this tier (default 0.05 s; see the test module).
-PLANT_COMMAND_TIMEOUT_S = 0.3
-SUPERVISOR_ARM_AFTER_S = 1.0
+SUPERVISOR_ARM_AFTER_S = 1.0  # node time (x K in wall time)
 STATE_TIMEOUT_STOP = 1  # PlantStatus.DriverState COMMAND_TIMEOUT_STOP
 MODE_BRAKE, MODE_VOLTAGE = 0, 1
 # Start-up of a Python node in the VM: 5-7 s per heavy import, two or three nodes at once.
@@ -61,9 +58,6 @@ class Frame:
 
 
 _LOG_RE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#([0-9A-Fa-f]*)\s*$")
-_T_RE = re.compile(
-    r"^\s*\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})\s+\[(\d+)\]\s*((?:[0-9A-Fa-f]{2}\s*)*)$"
-)
 
 
 def parse_candump_log(path: Path) -> list[Frame]:
@@ -74,17 +68,6 @@ def parse_candump_log(path: Path) -> list[Frame]:
         m = _LOG_RE.match(line)
         if m:
             out.append(Frame(float(m[1]), int(m[3], 16), bytes.fromhex(m[4]), line))
-    return out
-
-
-def parse_candump_t(path: Path) -> list[Frame]:
-    """A ``candump -t a`` file: `` (1700000000.123456)  vcan0  030   [8]  4B 01 ...``."""
-    out: list[Frame] = []
-    for line in path.read_text(errors="replace").splitlines():
-        m = _T_RE.match(line)
-        if m:
-            data = bytes.fromhex(m[5].replace(" ", ""))
-            out.append(Frame(float(m[1]), int(m[3], 16), data, line))
     return out
 
 
@@ -463,6 +446,7 @@ class Rig:
     """candump recorders, the monitor and the node processes of one scenario."""
 
     out: Path
+    time_scale: float = 1.0  # --time-scale K of every node
     channel: str = CHANNEL
     procs: list[Proc] = field(default_factory=list)
     marks: dict[str, float] = field(default_factory=dict)
@@ -470,34 +454,29 @@ class Rig:
     _dumps: list[Proc] = field(default_factory=list)
     _count: dict[str, int] = field(default_factory=dict)
 
-    # Both recorders write to files on the VM's own /tmp (the shared working directory is 9p:
-    # writing 600 lines/s there costs the VM much CPU time). The -L one is line-buffered
-    # (stdbuf), so the TESTER can read back what has been captured so far (a frame to replay,
-    # the last pose); the -t one is block-buffered (fewer writes) and complete at exit.
+    # One recorder (candump -L: replayable, with kernel timestamps), writing to a file on
+    # the VM's own /tmp (the shared working directory is 9p: writing there costs the VM much
+    # CPU time). It is line-buffered (stdbuf), so the TESTER can read back what has been
+    # captured so far (a frame to replay, the last pose).
     @property
     def log_path(self) -> Path:
         return self.out / "candump-L.log"
-
-    @property
-    def t_path(self) -> Path:
-        return self.out / "candump-ta.txt"
 
     def __enter__(self) -> Rig:
         self.out.mkdir(parents=True, exist_ok=True)
         stdbuf = shutil.which("stdbuf")
         pre = [stdbuf, "-oL"] if stdbuf else []
-        for path, args, buf in ((self.log_path, ["-L"], pre), (self.t_path, ["-t", "a"], [])):
-            f = path.open("wb")
-            p = subprocess.Popen(
-                [*buf, "candump", *args, self.channel],
-                stdin=subprocess.DEVNULL,
-                stdout=f,
-                stderr=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent,  # noqa: PLW1509
-            )
-            self._dumps.append(Proc(f"candump {' '.join(args)}", p.args, p, path, f, time.time()))  # type: ignore[arg-type]
+        f = self.log_path.open("wb")
+        p = subprocess.Popen(
+            [*pre, "candump", "-L", self.channel],
+            stdin=subprocess.DEVNULL,
+            stdout=f,
+            stderr=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509
+        )
+        self._dumps.append(Proc("candump -L", p.args, p, self.log_path, f, time.time()))  # type: ignore[arg-type]
         self.monitor = Monitor(self.channel)
-        # Both recorders are bound once a probe frame (an id no node uses) shows in both.
+        # The recorder is bound once a probe frame (an id no node uses) shows in its file.
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline:
             cansend("7FF#00", self.channel)
@@ -531,20 +510,27 @@ class Rig:
         self.mark(f"start {label}")
         return p
 
+    def s(self, node_s: float) -> float:
+        """Wall seconds of ``node_s`` seconds of node time (x K)."""
+        return node_s * self.time_scale
+
+    def _scale(self) -> list[str]:
+        return ["--time-scale", f"{self.time_scale:g}"]
+
     def start_plant(self, start: tuple[float, float, float] | None = None) -> Proc:
-        # A 2 ms RK4 sub-step (the coarsest that resolves L/R; the model rejects more)
-        # halves the physics' cost in the slow VM.
-        args = ["--bus", self.channel, "--command-timeout", str(PLANT_COMMAND_TIMEOUT_S),
-                "--substep", "0.002"]  # fmt: skip
+        # The default command watchdog (50 ms, x K). A 2 ms RK4 sub-step (the coarsest that
+        # resolves L/R; the model rejects more) halves the physics' cost in the slow VM.
+        args = ["--bus", self.channel, "--substep", "0.002", *self._scale()]
         if start is not None:
             args += ["--start", ",".join(f"{v:.5f}" for v in start)]
         return self._start("afc-sim-plant", args)
 
     def start_controller(self) -> Proc:
-        return self._start("afc-controller", ["--bus", self.channel, "--config", str(VM_CONFIG)])
+        # The default configuration (no configuration file): no widened safety value.
+        return self._start("afc-controller", ["--bus", self.channel, *self._scale()])
 
     def start_supervisor(self) -> Proc:
-        args = ["--bus", self.channel, "--periodic", "kernel"]
+        args = ["--bus", self.channel, "--periodic", "kernel", *self._scale()]
         args += ["--arm-after", str(SUPERVISOR_ARM_AFTER_S)]
         return self._start("afc-supervisor", args)
 
@@ -628,7 +614,12 @@ class Rig:
 
     def node_report(self) -> dict[str, Any]:
         return {
-            p.name: {"pid": p.pid, "exit_code": p.exit_code, "killed_by_runner": p.killed}
+            p.name: {
+                "pid": p.pid,
+                "exit_code": p.exit_code,
+                "killed_by_runner": p.killed,
+                "argv": p.argv,
+            }
             for p in self.procs
         }
 
