@@ -19,7 +19,7 @@ Two scenarios, each run once by a module-scoped fixture, each judged by several 
 ``circuit``
     plant + controller up and DISARMED; forged frames (``cansend``: wrong CRC, wrong length,
     a remote frame, a replayed counter, unknown and extended ids) while disarmed; then the
-    supervisor arms the controller and the default ARTEMIC circuit (64.3 s) runs in real time,
+    supervisor arms the controller and the default ARTEMIC circuit runs (64.3 s x K of wall time),
     with a ``cangen`` flood on an id nobody consumes in the middle of it. Judged: (a) tracking
     RMSE from SimTruth against ReferenceState, (b) the periods of every cyclic frame against
     the DBC's GenMsgCycleTime, (c) ``cantools decode`` of the candump -L log, (d) rejection and
@@ -397,7 +397,7 @@ def _report_circuit(r: dict[str, Any]) -> None:
     }
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1800)  # the first test of the module runs the circuit fixture
 def test_nodes_use_kernel_filters_and_the_broadcast_manager(circuit: dict[str, Any]) -> None:
     fil = circuit["rcvlist_fil"]
     say(f"\n/proc/net/can/rcvlist_fil with both nodes up:\n{fil}")
@@ -412,10 +412,11 @@ def test_nodes_use_kernel_filters_and_the_broadcast_manager(circuit: dict[str, A
     assert any("[16]" in t and "t2=20000" in t for t in ops.values()), ops
 
 
-def test_circuit_runs_in_real_time_and_tracks(circuit: dict[str, Any]) -> None:
+def test_circuit_runs_k_times_slower_and_tracks(circuit: dict[str, Any]) -> None:
     assert all(v["exit_code"] == 0 for v in circuit["nodes"].values()), circuit["tails"]
-    # The whole circuit in real time, with no safety stop on the way: ReferenceState from
-    # t=0 to the end of the trajectory and its hold, then DISARMED/TRAJECTORY_DONE.
+    # The whole circuit, K times slower than real time, with no safety stop on the way:
+    # ReferenceState from t=0 to the end of the trajectory and its hold, then
+    # DISARMED/TRAJECTORY_DONE.
     assert circuit["final_state"] == ["DISARMED", "TRAJECTORY_DONE"], circuit["tails"]
     states = {s for _, s, _ in ctl_states(circuit["frames"])}
     assert "SAFE_STOP" not in states and "FAULT" not in states
@@ -759,6 +760,7 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     FIGURES["kills"] = {"wall_s": r["scenario_wall_s"], "k": k, **a, "summaries": r["summaries"]}
 
 
+@pytest.mark.timeout(1800)  # the first test that needs it runs the kills fixture
 def test_controller_kill9_plant_stops_by_its_own_timeout(kills: dict[str, Any]) -> None:
     a, k = kills["analysis"], kills["k"]
     assert a["last_command_mode"] == MODE_VOLTAGE  # killed while driving
