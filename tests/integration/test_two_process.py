@@ -14,7 +14,9 @@ than the default 3-period (30 ms) watchdogs and overrun budget, which then stop 
 (correctly). The controller therefore runs with ``netns-controller.toml`` (400 ms sensor
 watchdogs, overrun budget 40, MaxDeltaCounter 14; measured figures there) and the plant with
 ``--command-timeout 0.3``; the default 3T behaviour is verified exactly, in simulated time,
-by test_safety.py.
+by test_safety.py, and across processes (scaled by K) by the socketcan tier. This test stays
+at real time (no ``--time-scale``): docs/socketcan.md, "The netns tier and the time scale",
+says why.
 
 Findings on udp_multicast (python-can 4.x, Linux): a bus receives its OWN frames back
 (IP_MULTICAST_LOOP is on; ``receive_own_messages=True`` raises NotImplementedError, the
