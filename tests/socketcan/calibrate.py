@@ -1,48 +1,79 @@
 """Pick the socketcan tier's time scale K from what a node tick costs on this machine.
 
-Inside the QEMU/TCG VM, Python is 13-16x slower than on the host and the host itself may be
-busy, so the nodes cannot always hold 100 Hz. Rather than widen the safety timing, the tier
-runs every node K times slower (``--time-scale K``) and checks the default timing x K.
+Inside the QEMU/TCG VM, Python is 13-16x slower than on the host, and much more when the host
+is busy, so the nodes cannot always hold 100 Hz. Rather than widen the safety timing, the
+tier runs every node K times slower (``--time-scale K``) and checks the default timing x K.
 
-K comes from a measurement made where the nodes will run, just before they start: a short
-lock-step run of the real node code (plant, supervisor, controller on python-can's
-``virtual`` bus, a ``SimulatedClock``) with the chair driving, timing each node's tasks in
-CPU time (``time.thread_time_ns``), plus what lock-step leaves out: the CPU of one real-time
-sleep, wake-up and empty SocketCAN read per period. Then::
+K comes from a measurement made where the nodes will run, just before they start: the real
+node code, as two processes on the tier's SocketCAN channel, for a few seconds of driving.
+A forked child runs the plant (``PlantNode``, the tier's 2 ms sub-step); this process runs
+the controller and a supervisor that arms it; both on a ``ScaledClock(TRIAL_K)`` (the
+controller with lenient watchdogs: this run measures, it tests nothing). Each
+process's CPU time (user + system, ``os.times``) over the driving window, divided by the
+control periods in it, is that node's cost per tick: the law, the codec, the syscalls, the
+sleeps and wake-ups, and the two processes' contention for the vCPUs, as in the real run.
+(A lock-step run in one process measured about half of that in the VM: one warm process
+pays neither the wake-ups nor the switches.) Then::
 
-    K = max(1, cost_per_control_period / (BUDGET x period)), rounded up to a STEP
+    K = max(1, max(cost per tick) / (BUDGET x 10 ms)), rounded up to a STEP
 
-so that each node needs at most BUDGET (40 %) of a vCPU in the real run, leaving the rest
-for its sleeps and wake-ups, the recorder, the TESTER and the emulator's own stalls.
-``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the measurement is still printed).
+so that each node needs at most BUDGET (40 %) of a vCPU, leaving the rest for candump, the
+TESTER and the emulator's own stalls. ``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
+measurement is still printed).
 
-Run by hand: ``python -m tests.socketcan.calibrate [vcan0]`` prints the figures and K.
+Run by hand (needs the SocketCAN channel): ``python -m tests.socketcan.calibrate [vcan0]``.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from afc_embedded.runtime.lifecycle import NodeState
-from sim_plant.harness import ClosedLoop, LoopOptions
+import can
+
+from afc_embedded.config import ControllerConfig
+from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.clock import ScaledClock
+from afc_embedded.runtime.controller_node import CONSUMED as CONTROLLER_CONSUMED
+from afc_embedded.runtime.controller_node import ControllerNode
+from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
+from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant.model import ChairParams
+from sim_plant.node import CONSUMED as PLANT_CONSUMED
+from sim_plant.node import PlantNode
+from sim_plant.scenario import load_scenario
 
 BUDGET = 0.40  # share of one vCPU a node may need
 STEP = 0.5  # K is rounded up to a multiple of this
 PERIOD_S = 0.010  # the control and plant period (DBC: MotorCommand, WheelEncoders)
 PLANT_SUBSTEP_S = 0.002  # the plant's RK4 sub-step in the tier (afc-sim-plant --substep)
+TRIAL_K = 8.0  # the time scale of the measurement run itself
+ARM_S, WARMUP_S, DRIVE_S = 0.3, 0.3, 2.0  # node time: arm, settle, then measure
 ENV = "AFC_VCAN_TIME_SCALE"
+_DEFAULTS = ControllerConfig()
+# The measurement run only (never the run under test): lenient watchdogs and overrun budget,
+# so that a machine too slow for TRIAL_K still drives through the measurement window.
+MEASUREMENT_CONFIG = replace(
+    _DEFAULTS,
+    safety=replace(
+        _DEFAULTS.safety,
+        encoder_timeout_s=0.5,
+        gyro_timeout_s=0.5,
+        drive_timeout_s=0.5,
+        overrun_budget=100,
+        e2e_max_delta_counter=14,
+    ),
+).validate("calibration")
 
 
 @dataclass(frozen=True)
 class Calibration:
-    controller_ms: float  # CPU per control period while RUNNING (all its tasks), ms
-    plant_ms: float  # CPU per plant period (physics and status), ms
-    wakeup_ms: float  # of which: sleep, wake-up and an empty bus read, ms
+    controller_ms: float  # CPU per control period while RUNNING (its whole process), ms
+    plant_ms: float  # CPU per plant period (its whole process), ms
     periods: int  # control periods measured
     wall_s: float
     measured_k: float  # before the override
@@ -52,11 +83,11 @@ class Calibration:
     def line(self) -> str:
         src = f"{ENV}={self.k:g} (measured {self.measured_k:g})" if self.overridden else "chosen"
         return (
-            f"socketcan tier: time scale K = {self.k:g} ({src}): CPU per 10 ms tick in this "
-            f"machine: controller {self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms "
-            f"(each with {self.wakeup_ms:.2f} ms of wake-up; {self.periods} ticks lock-step in "
-            f"{self.wall_s:.1f} s); K >= max cost / "
-            f"({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms), in steps of {STEP:g}"
+            f"socketcan tier: time scale K = {self.k:g} ({src}): CPU per 10 ms tick here, "
+            f"two node processes in real time at K = {TRIAL_K:g}: controller "
+            f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms ({self.periods} ticks, "
+            f"{self.wall_s:.1f} s); K >= max cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms), "
+            f"in steps of {STEP:g}"
         )
 
 
@@ -66,73 +97,86 @@ def choose_k(cost_s: float, period_s: float = PERIOD_S) -> float:
     return max(1.0, math.ceil(raw / STEP - 1e-9) * STEP)
 
 
-def measure(running_s: float = 2.0) -> tuple[float, float, int, float]:
-    """(controller s, plant s) CPU per period while the chair drives, periods, wall s."""
-    arm_s = 0.3
-    loop = ClosedLoop(
-        LoopOptions(
-            arm_at_s=arm_s,
-            duration_s=arm_s + 0.2 + running_s,
-            plant_params=ChairParams(substep_s=PLANT_SUBSTEP_S),
-        )
+def _cpu_s() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def _bus(channel: str, codec: WheelchairCodec, consumed: tuple[str, ...]) -> can.BusABC:
+    return can.Bus(
+        interface="socketcan", channel=channel, can_filters=codec.receive_filters(consumed)
     )
-    cpu = {"controller": 0, "plant": 0}
-    ticks = [0]
 
-    def running() -> bool:
-        return loop.controller.lifecycle.state is NodeState.RUNNING
 
-    def timed(node: str, name: str, fn: Callable[[int], None]) -> Callable[[int], None]:
-        def run(now_ns: int) -> None:
-            c0 = time.thread_time_ns()
-            fn(now_ns)
-            if running():
-                cpu[node] += time.thread_time_ns() - c0
-                if node == "controller" and name == "control":
-                    ticks[0] += 1
+def _plant_child(channel: str, wfd: int) -> None:
+    """The forked child: the plant for the whole window; writes (cpu s, ticks) to wfd."""
+    codec = WheelchairCodec.from_dbc()
+    bus = _bus(channel, codec, PLANT_CONSUMED)
+    params = ChairParams(substep_s=PLANT_SUBSTEP_S)
+    cfg = ControllerConfig()
+    pose = TrajectoryProvider(cfg).default.start_pose
+    plant = PlantNode(bus, codec, params, load_scenario("fault-free").fault_set(params),
+                      initial_pose=pose)  # fmt: skip
+    clock = ScaledClock(TRIAL_K)
+    ex = Executor(clock, [plant.scheduler])
+    t0 = clock.now_ns()
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+    c0, n0 = _cpu_s(), plant.counters.ticks
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
+    out = {"cpu_s": _cpu_s() - c0, "ticks": plant.counters.ticks - n0}
+    bus.shutdown()
+    os.write(wfd, json.dumps(out).encode())
 
-        return run
 
-    for node, sched in (("controller", loop.controller.scheduler), ("plant", loop.plant.scheduler)):
-        for task in sched.tasks:
-            task.fn = timed(node, task.name, task.fn)
+def measure(channel: str) -> tuple[float, float, int, float]:
+    """(controller s, plant s) CPU per period while the chair drives, periods, wall s."""
     w0 = time.monotonic()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: the plant; it never returns into the caller's code
+        code = 1
+        try:
+            os.close(r)
+            _plant_child(channel, w)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
     try:
-        loop.run()
-    finally:
-        loop.close()
-    wall = time.monotonic() - w0
-    n = max(ticks[0], 1)
-    return cpu["controller"] / 1e9 / n, cpu["plant"] / 1e9 / n, ticks[0], wall
-
-
-def wakeup_cost(channel: str | None, periods: int = 100) -> float:
-    """CPU per period of what lock-step leaves out: a real-time node's sleep until its next
-    10 ms deadline, the wake-up and an empty read of its bus (SocketCAN on ``channel``)."""
-    import can
-
-    from afc_embedded.runtime.clock import MonotonicClock
-
-    if channel is not None:
-        bus = can.Bus(interface="socketcan", channel=channel)
-    else:
-        bus = can.Bus(interface="virtual", channel=f"afc-cal-{os.getpid()}")
-    clock = MonotonicClock()
-    try:
-        t = clock.now_ns()
-        c0 = time.thread_time_ns()
-        for k in range(1, periods + 1):
-            clock.sleep_until(t + k * round(PERIOD_S * 1e9))
-            bus.recv(timeout=0.0)
-        return (time.thread_time_ns() - c0) / 1e9 / periods
-    finally:
+        codec = WheelchairCodec.from_dbc()
+        bus = _bus(channel, codec, CONTROLLER_CONSUMED)
+        sup_bus = _bus(channel, WheelchairCodec.from_dbc(), ())
+        clock = ScaledClock(TRIAL_K)
+        ctl = ControllerNode(
+            bus, codec, MEASUREMENT_CONFIG, clock, TrajectoryProvider(MEASUREMENT_CONFIG)
+        )
+        sup = SupervisorNode(sup_bus, WheelchairCodec.from_dbc(), SupervisorScript(ARM_S))
+        ex = Executor(clock, [sup.scheduler, ctl.scheduler])
+        t0 = clock.now_ns()
+        ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+        c0, n0 = _cpu_s(), ctl.counters.ticks
+        ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
+        ctl_cpu, ticks = _cpu_s() - c0, ctl.counters.ticks - n0
+        state = f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}"
+        ctl.shutdown()
         bus.shutdown()
+        sup.shutdown()
+        sup_bus.shutdown()
+        with os.fdopen(r, "rb") as f:
+            child = json.loads(f.read().decode() or "{}")
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if status != 0 or "cpu_s" not in child:
+        raise RuntimeError(f"calibration: the plant process failed (wait status {status})")
+    if state != "RUNNING/NONE":
+        raise RuntimeError(f"calibration: the controller stopped while measured ({state})")
+    n = max(ticks, 1)
+    plant_s = child["cpu_s"] / max(int(child["ticks"]), 1)
+    return ctl_cpu / n, plant_s, ticks, time.monotonic() - w0
 
 
-def calibrate(channel: str | None = None) -> Calibration:
-    ctl_s, plant_s, n, wall = measure()
-    wake_s = wakeup_cost(channel)
-    ctl_s, plant_s = ctl_s + wake_s, plant_s + wake_s
+def calibrate(channel: str) -> Calibration:
+    ctl_s, plant_s, n, wall = measure(channel)
     measured = choose_k(max(ctl_s, plant_s))
     override = os.environ.get(ENV)
     k = measured
@@ -140,12 +184,10 @@ def calibrate(channel: str | None = None) -> Calibration:
         k = float(override)
         if not (math.isfinite(k) and k >= 1.0):
             raise ValueError(f"{ENV}={override!r}: expected a number >= 1")
-    return Calibration(
-        ctl_s * 1e3, plant_s * 1e3, wake_s * 1e3, n, wall, measured, k, bool(override)
-    )
+    return Calibration(ctl_s * 1e3, plant_s * 1e3, n, wall, measured, k, bool(override))
 
 
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    print(calibrate(sys.argv[1] if len(sys.argv) > 1 else None).line())
+    print(calibrate(sys.argv[1] if len(sys.argv) > 1 else "vcan0").line())

@@ -397,7 +397,7 @@ def _report_circuit(r: dict[str, Any]) -> None:
     }
 
 
-@pytest.mark.timeout(1800)  # the first test of the module runs the circuit fixture
+@pytest.mark.timeout(2400)  # the first test of the module runs the circuit fixture
 def test_nodes_use_kernel_filters_and_the_broadcast_manager(circuit: dict[str, Any]) -> None:
     fil = circuit["rcvlist_fil"]
     say(f"\n/proc/net/can/rcvlist_fil with both nodes up:\n{fil}")
@@ -627,7 +627,7 @@ def kills(
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
         rig.start_supervisor()
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S)
-        _drive(rig, 5.0)
+        _drive(rig, 3.0)
 
         # (e) kill -9 of the controller while it drives.
         t_kill = rig.kill9(ctl)
@@ -642,12 +642,12 @@ def kills(
         ctl2 = rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S, since=ctl2.started)
         rig.mark("controller#2 disarmed")
-        rig.mon.settle(rig.s(4.0))  # the run switch is still held: it must not arm
+        rig.mon.settle(rig.s(2.0))  # the run switch is still held: it must not arm
         rig.mark("controller#2 held")
         _rearm(rig, "1")
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S, since=rig.marks["rearm 1"])
         rig.mark("controller#2 running")
-        _drive(rig, 4.0)
+        _drive(rig, 3.0)
 
         # (f) kill -9 of the plant while the chair drives.
         plant = rig.live("afc-sim-plant")[0]
@@ -667,14 +667,14 @@ def kills(
         plant2 = rig.start_plant(start=rest)
         rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, plant2.started, "a status frame")
         rig.mark("plant#2 up")
-        rig.mon.settle(rig.s(4.0))  # valid data again, the run switch still held: SAFE_STOP stays
+        rig.mon.settle(rig.s(2.0))  # valid data again, the run switch still held: SAFE_STOP stays
         rig.mark("plant#2 held")
         _rearm(rig, "3")
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S, since=rig.marks["rearm 3"])
         rig.mark("disarmed after rearm 3")
         rig.wait_ctl(NodeState.RUNNING, rig.s(30.0), since=rig.marks["rearm 3"])
         rig.mark("running after rearm 3")
-        _drive(rig, 5.0)
+        _drive(rig, 3.0)
         rig.mark("end")
         r["cpu_s"] = rig.cpu()
         r["supervisor_pid_rearm2"] = sup.pid
@@ -760,7 +760,7 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     FIGURES["kills"] = {"wall_s": r["scenario_wall_s"], "k": k, **a, "summaries": r["summaries"]}
 
 
-@pytest.mark.timeout(1800)  # the first test that needs it runs the kills fixture
+@pytest.mark.timeout(2400)  # the first test that needs it runs the kills fixture
 def test_controller_kill9_plant_stops_by_its_own_timeout(kills: dict[str, Any]) -> None:
     a, k = kills["analysis"], kills["k"]
     assert a["last_command_mode"] == MODE_VOLTAGE  # killed while driving

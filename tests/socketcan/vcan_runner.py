@@ -41,8 +41,9 @@ CHANNEL = "vcan0"
 SUPERVISOR_ARM_AFTER_S = 1.0  # node time (x K in wall time)
 STATE_TIMEOUT_STOP = 1  # PlantStatus.DriverState COMMAND_TIMEOUT_STOP
 MODE_BRAKE, MODE_VOLTAGE = 0, 1
-# Start-up of a Python node in the VM: 5-7 s per heavy import, two or three nodes at once.
-NODE_START_TIMEOUT_S = 150.0
+# Start-up of a Python node in the VM: 5-7 s per heavy import, two or three nodes at once,
+# several times that on a busy host.
+NODE_START_TIMEOUT_S = 300.0
 
 ID_DRIVE, ID_MOTOR, ID_ENC, ID_GYRO = 0x010, 0x020, 0x030, 0x031
 ID_PLANT_STATUS, ID_CTL_STATUS, ID_TRACKING, ID_REF, ID_TRUTH = 0x040, 0x041, 0x100, 0x120, 0x700
