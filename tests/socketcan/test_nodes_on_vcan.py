@@ -408,8 +408,10 @@ def test_nodes_use_kernel_filters_and_the_broadcast_manager(circuit: dict[str, A
     assert "800007ff" in fil
     ops = circuit["bcm_ops"]
     say(f"/proc/net/can-bcm while RUNNING: {ops}")
-    # The supervisor's DriveCommand: one tx_op of 16 frames (the E2E counter cycle), 20 ms.
-    assert any("[16]" in t and "t2=20000" in t for t in ops.values()), ops
+    # The supervisor's DriveCommand: one tx_op of 16 frames (the E2E counter cycle), every
+    # 20 ms x K (the kernel prints t2 in microseconds).
+    t2 = f"t2={round(20000 * circuit['k'])} "
+    assert any("[16]" in t and t2 in t for t in ops.values()), (t2, ops)
 
 
 def test_circuit_runs_k_times_slower_and_tracks(circuit: dict[str, Any]) -> None:

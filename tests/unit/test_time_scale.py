@@ -302,3 +302,15 @@ def test_scaled_run_makes_the_same_decisions_and_trips_at_30ms_times_k(k: float)
         wall_latency = brake.wall_ns - r.silenced_wall_ns
         assert wall_latency == pytest.approx(node_latency * scale, abs=2)
         assert 0.030e9 * scale - 2 <= wall_latency <= (0.030e9 + 0.010e9) * scale + 2
+
+
+# ------------------------------------------------------------------ the tier's choice of K
+@pytest.mark.parametrize(
+    ("cost_ms", "k"),
+    [(0.3, 1.0), (4.0, 1.0), (4.1, 1.5), (6.0, 1.5), (21.14, 5.5), (40.0, 10.0), (40.1, 10.5)],
+)
+def test_socketcan_tier_picks_k_for_40_percent_of_a_vcpu(cost_ms: float, k: float) -> None:
+    from tests.socketcan.calibrate import choose_k
+
+    # K >= cost / (40 % x 10 ms), rounded up to a multiple of 0.5, never below 1.
+    assert choose_k(cost_ms / 1e3) == k
