@@ -269,6 +269,7 @@ def circuit(
         rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
         rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, rig.marks["recording"], "status")
+        rig.realtime()
         r["nodes_up_s"] = round(time.monotonic() - t_begin, 1)
         r["rcvlist_fil"] = proc_net_can("rcvlist_fil")
         r["injection"] = _inject(rig)
@@ -366,6 +367,7 @@ def _report_circuit(r: dict[str, Any]) -> None:
             f"{sc['end_heading_error_rad']:.4f} rad"
         )
     say(f"final controller state {r['final_state']}, overruns {r['overruns_at_end']}")
+    say(f"scheduling: { {n: v['policy'] for n, v in r['nodes'].items()} }")
     say(f"CPU seconds per process: {r['cpu_s']}\ntop while RUNNING:\n{r.get('top', '')}")
     say("frame periods below in wall ms (x K); 'node' figures are / K")
     for name, st in r.get("periods", {}).items():
@@ -627,6 +629,8 @@ def kills(
         rig.start_plant()
         ctl = rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
+        rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, rig.marks["recording"], "status")
+        rig.realtime()
         rig.start_supervisor()
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S)
         _drive(rig, 3.0)
@@ -643,6 +647,7 @@ def kills(
         rig.mon.new_sender("ControllerStatus")
         ctl2 = rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S, since=ctl2.started)
+        rig.realtime()
         rig.mark("controller#2 disarmed")
         rig.mon.settle(rig.s(2.0))  # the run switch is still held: it must not arm
         rig.mark("controller#2 held")
@@ -668,6 +673,7 @@ def kills(
         rig.mon.new_sender("PlantStatus")
         plant2 = rig.start_plant(start=rest)
         rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, plant2.started, "a status frame")
+        rig.realtime()
         rig.mark("plant#2 up")
         rig.mon.settle(rig.s(2.0))  # valid data again, the run switch still held: SAFE_STOP stays
         rig.mark("plant#2 held")

@@ -39,6 +39,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 CHANNEL = "vcan0"
 SUPERVISOR_ARM_AFTER_S = 1.0  # node time (x K in wall time)
+NODES = ("afc-sim-plant", "afc-controller")
+RT_PRIORITY = 20  # SCHED_FIFO priority of the nodes once they are up
 STATE_TIMEOUT_STOP = 1  # PlantStatus.DriverState COMMAND_TIMEOUT_STOP
 MODE_BRAKE, MODE_VOLTAGE = 0, 1
 # Start-up of a Python node in the VM: 5-7 s per heavy import, two or three nodes at once,
@@ -286,6 +288,7 @@ class Proc:
     started: float  # time.time()
     exit_code: int | None = None
     killed: bool = False
+    policy: str = "SCHED_OTHER"  # set by Rig.realtime()
 
     @property
     def pid(self) -> int:
@@ -535,6 +538,22 @@ class Rig:
         args += ["--arm-after", str(SUPERVISOR_ARM_AFTER_S)]
         return self._start("afc-supervisor", args)
 
+    def realtime(self) -> None:
+        """Move every live plant and controller that is up to SCHED_FIFO (root in the VM).
+
+        Called once a node is on the bus, never while it imports (a FIFO import would starve
+        the rest of the VM for a minute). In the VM the nodes then win the vCPUs over
+        candump, the TESTER and the cansend/cangen processes, as a controller on a chair
+        would own its CPU; the host's own scheduling of the VM stays what it is.
+        """
+        for p in self.procs:
+            if p.policy == "SCHED_OTHER" and p.alive() and p.name.startswith(NODES):
+                try:
+                    os.sched_setscheduler(p.pid, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+                    p.policy = f"SCHED_FIFO {RT_PRIORITY}"
+                except OSError as e:
+                    p.policy = f"SCHED_OTHER ({e.strerror})"
+
     def kill9(self, p: Proc) -> float:
         t = self.mark(f"kill -9 {p.name}")
         p.signal(signal.SIGKILL)
@@ -620,6 +639,7 @@ class Rig:
                 "exit_code": p.exit_code,
                 "killed_by_runner": p.killed,
                 "argv": p.argv,
+                "policy": p.policy,
             }
             for p in self.procs
         }
