@@ -18,7 +18,10 @@ pays neither the wake-ups nor the switches.) Then::
     K = max(1, max(cost per tick) / (BUDGET x 10 ms)), rounded up to a STEP
 
 so that each node needs at most BUDGET (40 %) of a vCPU, leaving the rest for candump, the
-TESTER and the emulator's own stalls. ``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
+TESTER and the emulator's own stalls; and K >= worst single activation / 10 ms, so that even
+the slowest activation measured fits in its period (on a busy host the VM makes single
+ticks 3-4x the mean, and a few of those in a row are the default overrun budget of 3).
+``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
 measurement is still printed).
 
 Run by hand (needs the SocketCAN channel): ``python -m tests.socketcan.calibrate [vcan0]``.
@@ -30,6 +33,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import can
@@ -39,7 +43,7 @@ from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import ScaledClock
 from afc_embedded.runtime.controller_node import CONSUMED as CONTROLLER_CONSUMED
 from afc_embedded.runtime.controller_node import ControllerNode
-from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.scheduler import Executor, FixedRateScheduler
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant.model import ChairParams
@@ -74,6 +78,7 @@ MEASUREMENT_CONFIG = replace(
 class Calibration:
     controller_ms: float  # CPU per control period while RUNNING (its whole process), ms
     plant_ms: float  # CPU per plant period (its whole process), ms
+    worst_ms: float  # the most CPU one activation of either node took, ms
     periods: int  # control periods measured
     wall_s: float
     measured_k: float  # before the override
@@ -85,9 +90,10 @@ class Calibration:
         return (
             f"socketcan tier: time scale K = {self.k:g} ({src}): CPU per 10 ms tick here, "
             f"two node processes in real time at K = {TRIAL_K:g}: controller "
-            f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms ({self.periods} ticks, "
-            f"{self.wall_s:.1f} s); K >= max cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms), "
-            f"in steps of {STEP:g}"
+            f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms, worst single activation "
+            f"{self.worst_ms:.1f} ms ({self.periods} ticks, {self.wall_s:.1f} s); K >= mean "
+            f"cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms) and K >= worst / "
+            f"{PERIOD_S * 1e3:.0f} ms, in steps of {STEP:g}"
         )
 
 
@@ -95,6 +101,19 @@ def choose_k(cost_s: float, period_s: float = PERIOD_S) -> float:
     """The smallest multiple of STEP, at least 1, with cost_s <= BUDGET x K x period_s."""
     raw = cost_s / (BUDGET * period_s)
     return max(1.0, math.ceil(raw / STEP - 1e-9) * STEP)
+
+
+def _timed(sched: FixedRateScheduler, costs: list[float]) -> None:
+    """Wrap each task of ``sched`` to append its CPU seconds per activation to ``costs``."""
+    for task in sched.tasks:
+        fn = task.fn
+
+        def run(now_ns: int, fn: Callable[[int], None] = fn) -> None:
+            c0 = time.thread_time()
+            fn(now_ns)
+            costs.append(time.thread_time() - c0)
+
+        task.fn = run
 
 
 def _cpu_s() -> float:
@@ -121,15 +140,18 @@ def _plant_child(channel: str, wfd: int) -> None:
     ex = Executor(clock, [plant.scheduler])
     t0 = clock.now_ns()
     ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+    costs: list[float] = []
+    _timed(plant.scheduler, costs)
     c0, n0 = _cpu_s(), plant.counters.ticks
     ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
-    out = {"cpu_s": _cpu_s() - c0, "ticks": plant.counters.ticks - n0}
+    out = {"cpu_s": _cpu_s() - c0, "ticks": plant.counters.ticks - n0, "max_s": max(costs)}
     bus.shutdown()
     os.write(wfd, json.dumps(out).encode())
 
 
-def measure(channel: str) -> tuple[float, float, int, float]:
-    """(controller s, plant s) CPU per period while the chair drives, periods, wall s."""
+def measure(channel: str) -> tuple[float, float, float, int, float]:
+    """(controller s, plant s) CPU per period while the chair drives, the worst single
+    activation's CPU s of either node, periods, wall s."""
     w0 = time.monotonic()
     r, w = os.pipe()
     pid = os.fork()
@@ -154,6 +176,8 @@ def measure(channel: str) -> tuple[float, float, int, float]:
         ex = Executor(clock, [sup.scheduler, ctl.scheduler])
         t0 = clock.now_ns()
         ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+        costs: list[float] = []
+        _timed(ctl.scheduler, costs)
         c0, n0 = _cpu_s(), ctl.counters.ticks
         ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
         ctl_cpu, ticks = _cpu_s() - c0, ctl.counters.ticks - n0
@@ -172,19 +196,22 @@ def measure(channel: str) -> tuple[float, float, int, float]:
         raise RuntimeError(f"calibration: the controller stopped while measured ({state})")
     n = max(ticks, 1)
     plant_s = child["cpu_s"] / max(int(child["ticks"]), 1)
-    return ctl_cpu / n, plant_s, ticks, time.monotonic() - w0
+    worst = max([*costs, float(child["max_s"])])
+    return ctl_cpu / n, plant_s, worst, ticks, time.monotonic() - w0
 
 
 def calibrate(channel: str) -> Calibration:
-    ctl_s, plant_s, n, wall = measure(channel)
-    measured = choose_k(max(ctl_s, plant_s))
+    ctl_s, plant_s, worst_s, n, wall = measure(channel)
+    measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET))
     override = os.environ.get(ENV)
     k = measured
     if override:
         k = float(override)
         if not (math.isfinite(k) and k >= 1.0):
             raise ValueError(f"{ENV}={override!r}: expected a number >= 1")
-    return Calibration(ctl_s * 1e3, plant_s * 1e3, n, wall, measured, k, bool(override))
+    return Calibration(
+        ctl_s * 1e3, plant_s * 1e3, worst_s * 1e3, n, wall, measured, k, bool(override)
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover
