@@ -21,8 +21,8 @@ from afc_embedded.control.types import Pose
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
-from afc_embedded.runtime.clock import MonotonicClock
 from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 from sim_plant import model
 from sim_plant.drives import build_plant
 from sim_plant.node import CONSUMED
@@ -90,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (default: until Ctrl-C)",
     )
+    add_time_scale_argument(p)
     p.add_argument("--log", metavar="FILE", help="log every frame the node receives (can.Logger)")
     p.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -124,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         kw = bus_kwargs(args)
         if args.node_ids is not None and (args.drive or "afc") == "afc":
             raise AfcError("--node-ids: the afc drive has no node ids; use --drive odrive|cia402")
+        check_time_scale(args.time_scale, kw)
         frame_log = FrameLog(args.log) if args.log else None
     except (AfcError, ValueError, OSError) as e:
         fail(PROG, str(e))
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         bus = open_bus(kw, codec.receive_filters(CONSUMED) if afc else None)
     except AfcError as e:
         fail(PROG, str(e), EXIT_RUNTIME)
-    clock = MonotonicClock()
+    clock = clock_for(args.time_scale)
     node = build_plant(
         args.drive or "afc",
         bus,
@@ -151,12 +153,13 @@ def main(argv: list[str] | None = None) -> int:
     if frame_log:
         node.frame_tap = frame_log.tap()
     log.info(
-        "%s on %s: %s drive, scenario %s, seed %d",
+        "%s on %s: %s drive, scenario %s, seed %d, time scale %g",
         PROG,
         describe(kw),
         args.drive or "afc",
         args.scenario,
         seed,
+        args.time_scale,
     )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
     try:

@@ -28,11 +28,12 @@ from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
-from afc_embedded.runtime.clock import MonotonicClock
+from afc_embedded.runtime.clock import Clock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
 from afc_embedded.runtime.lifecycle import NodeState
 from afc_embedded.runtime.listen_only import ListenOnlyBus
 from afc_embedded.runtime.scheduler import Executor
+from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 
 PROG = "afc-controller"
@@ -108,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (default: run until Ctrl-C)",
     )
+    add_time_scale_argument(r)
     r.add_argument(
         "--log",
         metavar="FILE",
@@ -186,6 +188,11 @@ def main(argv: list[str] | None = None) -> int:
         provider = TrajectoryProvider(cfg)
         drive = build_drive(cfg, codec)
         kw = bus_kwargs(args)
+        check_time_scale(args.time_scale, kw)
+        if args.time_scale != 1.0 and (args.sdo_setup or args.sensor_sync):
+            raise AfcError(
+                "--time-scale: not with --sdo-setup or --sensor-sync (real drives, real time only)"
+            )
         frame_log = FrameLog(args.log) if args.log else None
         if args.sdo_setup and cfg.drive.kind != "cia402":
             raise AfcError("--sdo-setup: only for --drive cia402")
@@ -211,7 +218,14 @@ def main(argv: list[str] | None = None) -> int:
     listen_only = args.dry_run or args.check is not None
     if listen_only:
         bus = cast(can.BusABC, ListenOnlyBus(bus))
-    clock = MonotonicClock()
+    clock = clock_for(args.time_scale)
+    if args.time_scale != 1.0:
+        log.warning(
+            "time scale %g: running %g times slower than real time (a testing aid, never "
+            "for a real chair)",
+            args.time_scale,
+            args.time_scale,
+        )
     node = ControllerNode(bus, codec, cfg, clock, provider, drive=drive)
     if frame_log:
         node.frame_tap = frame_log.tap()
@@ -223,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.check is not None:
         return _check(node, bus, codec, drive, clock, args.check, stop, frame_log)
     log.info(
-        "%s on %s: %s drive, %s, %s, %.0f Hz control / %.0f Hz outer",
+        "%s on %s: %s drive, %s, %s, %.0f Hz control / %.0f Hz outer, time scale %g",
         PROG,
         describe(kw),
         drive.kind,
@@ -231,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg.trajectory,
         1 / cfg.rates.control_period_s,
         1 / cfg.rates.outer_period_s,
+        args.time_scale,
     )
     if listen_only:
         log.warning("dry run: listen-only, nothing is sent on %s", describe(kw))
@@ -247,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{PROG}: {node.counters.ticks} ticks, mean period {st.period_mean_s * 1e3:.3f} ms, "
         f"overruns {node.scheduler.overruns()}, frames sent {node.counters.frames_sent}, "
         f"received {node.counters.frames_received}, E2E errors {codec.e2e_error_count()}, "
-        f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name})",
+        f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name}), "
+        f"time scale {args.time_scale:g}",
         file=sys.stderr,
     )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME
@@ -258,7 +274,7 @@ def _check(
     bus: can.BusABC,
     codec: WheelchairCodec,
     drive: DriveAdapter,
-    clock: MonotonicClock,
+    clock: Clock,
     duration_s: float,
     stop: StopFlag,
     frame_log: FrameLog | None,
