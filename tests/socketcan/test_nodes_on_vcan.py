@@ -704,7 +704,12 @@ def _supervisor_streaming() -> bool:
     return any("[16]" in t for t in bcm_ops().values())
 
 
-def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
+def _node_speed(frames: list[Frame], t: float, scale: float) -> float:
+    """Chair speed in node time (m per node second) over the 0.2 node seconds before t."""
+    return speed_at(frames, t, 0.2 * scale) * scale
+
+
+def _analyse_kills(r: dict[str, Any], frames: list[Frame], scale: float) -> None:
     m = r["marks"]
     a: dict[str, Any] = {}
     # (e) from the controller's last MotorCommand to the plant's timeout stop and standstill.
@@ -713,7 +718,7 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     # still go out between the TESTER's mark and the SIGKILL landing).
     last_cmd = of_id(frames, ID_MOTOR, -math.inf, m["start afc-controller#2"])[-1]
     a["last_command_mode"] = int(raw(last_cmd)["Mode"])
-    a["speed_at_kill_mps"] = speed_at(frames, last_cmd.ts)
+    a["speed_at_kill_mps"] = _node_speed(frames, last_cmd.ts, scale)
     a["last_command_after_kill_mark_s"] = last_cmd.ts - k
     st = [
         f
@@ -728,14 +733,16 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     a["ctl2_states_held"] = sorted({s for _, s, _ in ctl_states(frames, t0, t1)})
     a["ctl2_modes_held"] = sorted(set(motor_modes(frames, t0, t1)))
     a["ctl2_motor_commands_held"] = len(of_id(frames, ID_MOTOR, t0, t1))
-    a["ctl2_displacement_held_m"] = displacement(frames, m["kill -9 afc-controller"] + 2.0 * k, t1)
+    a["ctl2_displacement_held_m"] = displacement(
+        frames, m["kill -9 afc-controller"] + 2.0 * scale, t1
+    )
     a["ctl2_moved_after_rearm_m"] = displacement(
         frames, m["controller#2 running"], m["kill -9 afc-sim-plant"]
     )
     # (f) from the plant's last WheelEncoders to the controller's SAFE_STOP and first BRAKE.
     k = m["kill -9 afc-sim-plant"]
     last_enc = of_id(frames, ID_ENC, -math.inf, k)[-1]
-    a["speed_at_plant_kill_mps"] = speed_at(frames, last_enc.ts)
+    a["speed_at_plant_kill_mps"] = _node_speed(frames, last_enc.ts, scale)
     stops = [
         (ts, s, why) for ts, s, why in ctl_states(frames, last_enc.ts, math.inf) if s == "SAFE_STOP"
     ]
@@ -760,12 +767,17 @@ def _analyse_kills(r: dict[str, Any], frames: list[Frame], k: float) -> None:
     a["plant2_first_truth"] = truth_pose(p2[0]) if p2 else None
     a["controller_status_frames_seen"] = len(of_id(frames, ID_CTL_STATUS))
     r["analysis"] = a
-    say(f"\n--- kill scenario (time scale K = {k:g}): {r['scenario_wall_s']} s wall")
+    say(f"\n--- kill scenario (time scale K = {scale:g}): {r['scenario_wall_s']} s wall")
     for key, v in a.items():
         say(f"  {key}: {v}")
     for s in r["summaries"].values():
         say(f"  {s}")
-    FIGURES["kills"] = {"wall_s": r["scenario_wall_s"], "k": k, **a, "summaries": r["summaries"]}
+    FIGURES["kills"] = {
+        "wall_s": r["scenario_wall_s"],
+        "k": scale,
+        **a,
+        "summaries": r["summaries"],
+    }
 
 
 @pytest.mark.timeout(2400)  # the first test that needs it runs the kills fixture
