@@ -52,6 +52,21 @@ class SafetyConfig:
     # E2E Profile 2 MaxDeltaCounter: a counter jump up to this many is OK-SOME-LOST (the
     # frames between were lost), a larger one is WRONG-SEQUENCE (rejected, counted).
     e2e_max_delta_counter: int = 2
+    # Largest wheel-speed target the controller ever commands (tracking and stop ramp).
+    max_wheel_target_radps: float = 2.5
+    # Stop ramp time bound: v0 / safe_stop_decel_mps2 + this margin, then BRAKE regardless.
+    stop_ramp_margin_s: float = 0.3
+    # Re-arming away from the start: the reference clock's rate ramps 0 -> 1 so that the
+    # reference accelerates at most this much (the planner's comfort limit a_w).
+    resume_accel_mps2: float = 0.2
+    # Encoder plausibility (docs/safety.md, "Sensor plausibility"): see
+    # afc_embedded/runtime/plausibility.py for what each threshold bounds.
+    max_wheel_accel_radps2: float = 60.0
+    yaw_rate_tolerance_radps: float = 0.25
+    yaw_rate_persist_s: float = 0.10
+    effort_volts: float = 12.0
+    stall_speed_radps: float = 0.2
+    effort_persist_s: float = 0.20
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +112,15 @@ class ControllerConfig:
         _positive(where, "safety.max_wheel_speed_radps", s.max_wheel_speed_radps, hi=100.0)
         _positive(where, "safety.safe_stop_decel_mps2", s.safe_stop_decel_mps2, hi=10.0)
         _positive(where, "safety.end_hold_s", s.end_hold_s, lo=0.0, hi=60.0)
+        _positive(where, "safety.max_wheel_target_radps", s.max_wheel_target_radps, hi=100.0)
+        _positive(where, "safety.stop_ramp_margin_s", s.stop_ramp_margin_s, hi=5.0)
+        _positive(where, "safety.resume_accel_mps2", s.resume_accel_mps2, hi=5.0)
+        _positive(where, "safety.max_wheel_accel_radps2", s.max_wheel_accel_radps2, hi=1e4)
+        _positive(where, "safety.yaw_rate_tolerance_radps", s.yaw_rate_tolerance_radps, hi=10.0)
+        _positive(where, "safety.yaw_rate_persist_s", s.yaw_rate_persist_s, hi=0.5)
+        _positive(where, "safety.effort_volts", s.effort_volts, hi=24.0)
+        _positive(where, "safety.stall_speed_radps", s.stall_speed_radps, hi=10.0)
+        _positive(where, "safety.effort_persist_s", s.effort_persist_s, hi=0.5)
         if not isinstance(s.e2e_max_delta_counter, int) or not 1 <= s.e2e_max_delta_counter <= 14:
             raise ConfigError(
                 f"{where}: safety.e2e_max_delta_counter: expected an integer in 1..14, "

@@ -65,6 +65,9 @@ class FaultType(str, Enum):
     FRAME_DUPLICATE = "frame_duplicate"  # frame sent twice with `probability` (unused)
     FRAME_CORRUPT = "frame_corrupt"  # `bits` random payload bits flipped with `probability`
     NODE_SILENT = "node_silent"  # the plant sends nothing at all (amplitude unused)
+    ENCODER_INVERTED = "encoder_inverted"  # counts run backwards from onset (unused)
+    ENCODER_JUMP = "encoder_jump"  # counts offset by amplitude counts from onset
+    DRIVER_FAULT = "driver_fault"  # the motor driver reports FAULT and brakes (unused)
 
 
 PHYSICAL = frozenset({FaultType.FLAT, FaultType.BUMP, FaultType.SLIP, FaultType.BLOCKED})
@@ -74,6 +77,8 @@ ENCODER = frozenset(
         FaultType.ENCODER_NOISE,
         FaultType.ENCODER_SPIKE,
         FaultType.ENCODER_DROPOUT,
+        FaultType.ENCODER_INVERTED,
+        FaultType.ENCODER_JUMP,
     }
 )
 GYRO = frozenset({FaultType.GYRO_BIAS, FaultType.GYRO_NOISE, FaultType.GYRO_STUCK})
@@ -99,6 +104,7 @@ DEFAULT_AMPLITUDE: Mapping[FaultType, float] = {
     FaultType.GYRO_BIAS: 0.05,
     FaultType.GYRO_NOISE: 0.02,
     FaultType.FRAME_DELAY: 0.005,
+    FaultType.ENCODER_JUMP: 200.0,
 }
 
 
@@ -123,6 +129,9 @@ DBC_FAULT_TYPES: Mapping[str, FaultType] = {
     "GYRO_NOISE": FaultType.GYRO_NOISE,
     "GYRO_STUCK": FaultType.GYRO_STUCK,
     "BLOCKED": FaultType.BLOCKED,
+    "ENCODER_INVERTED": FaultType.ENCODER_INVERTED,
+    "ENCODER_JUMP": FaultType.ENCODER_JUMP,
+    "DRIVER_FAULT": FaultType.DRIVER_FAULT,
 }
 # Types that carry no size: over CAN their one Amplitude is the probability (0 = always).
 _AMPLITUDE_IS_PROBABILITY = frozenset(
@@ -159,6 +168,7 @@ class FaultFlag(IntFlag):
     GYRO = 1 << 6
     BUS = 1 << 7
     BLOCKED = 1 << 8
+    DRIVER = 1 << 9
 
 
 def _finite(name: str, value: float) -> None:
@@ -347,6 +357,8 @@ class SensorState:
 
     last_counts: tuple[int, int] = (0, 0)
     last_gyro_radps: float = 0.0
+    # The true counts behind ``last_counts`` (an inverted encoder runs off their deltas).
+    last_true: tuple[int, int] | None = None
 
 
 def _gauss(rng: Rng, sigma: float) -> float:
@@ -457,6 +469,8 @@ class FaultSet:
                 flags |= FaultFlag.ENCODER
             elif f.type in GYRO:
                 flags |= FaultFlag.GYRO
+            elif f.type is FaultType.DRIVER_FAULT:
+                flags |= FaultFlag.DRIVER
             else:
                 flags |= FaultFlag.BUS
         return int(flags)
@@ -489,9 +503,20 @@ class FaultSet:
                     jump = round(f.amplitude) * (1 if _uniform(rng) < 0.5 else -1)
                     cl += jump if left else 0
                     cr += jump if right else 0
+            elif f.type is FaultType.ENCODER_INVERTED:
+                prev = sensor.last_true or (true_l, true_r)
+                cl = sensor.last_counts[0] - (true_l - prev[0]) if left else cl
+                cr = sensor.last_counts[1] - (true_r - prev[1]) if right else cr
+            elif f.type is FaultType.ENCODER_JUMP:
+                cl += round(f.amplitude) if left else 0
+                cr += round(f.amplitude) if right else 0
             elif _uniform(rng) < f.probability:  # DROPOUT
                 return None, sensor
-        return (cl, cr), replace(sensor, last_counts=(cl, cr))
+        return (cl, cr), replace(sensor, last_counts=(cl, cr), last_true=(true_l, true_r))
+
+    def driver_fault(self, t_s: float) -> bool:
+        """True while a ``driver_fault`` is active: the driver reports FAULT and brakes."""
+        return any(f.type is FaultType.DRIVER_FAULT and f.active(t_s) for f in self.faults)
 
     def read_gyro(
         self, state: PlantState, effects: WheelEffects, sensor: SensorState, rng: Rng

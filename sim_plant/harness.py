@@ -28,6 +28,7 @@ from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.node import PlantNode
 from sim_plant.scenario import load_scenario
+from sim_plant.truth_monitor import TruthMonitor
 
 _channels = itertools.count()
 
@@ -84,6 +85,7 @@ class ClosedLoop:
             self.buses[2], codecs[2], opts.controller, self.clock, provider
         )
         self.scorer = TruthScorer(self.buses[3], codecs[3])
+        self.truth = TruthMonitor(self.plant, self.controller)
         # Order matters in lock-step at equal deadlines: the plant publishes, the supervisor
         # speaks, the controller reads both and commands, the scorer sees all of this tick.
         self.executor = Executor(
@@ -110,6 +112,7 @@ class ClosedLoop:
         stop_when_done = o.duration_s is None
 
         def on_tick(now_ns: int) -> None:
+            self.truth.tick()
             if progress is not None:
                 progress((now_ns - t0) / 1e9)
 
@@ -153,6 +156,8 @@ class ClosedLoop:
             "control_exec_mean_ms": stats.exec_mean_s * 1e3,
             "control_exec_max_ms": stats.exec_max_ns / 1e6,
             "plant_command_timeouts": self.plant.counters.command_timeouts,
+            "plausibility_trips": c.counters.plausibility,
+            **self.truth.report(),
         }
 
     def close(self) -> None:

@@ -34,6 +34,10 @@ MODE_BRAKE, MODE_VOLTAGE, MODE_WHEEL_VELOCITY = 0, 1, 2
 STATE_OK, STATE_TIMEOUT, STATE_FAULT, STATE_BRAKED = 0, 1, 2, 3
 COUNT_MODULUS = 1 << 24
 YAW_RATE_LIMIT = 3.2
+# Overcurrent protection: a motor current at or above this share of the driver's current
+# limit for OVERCURRENT_TICKS consecutive ticks (a blocked wheel under drive) is a FAULT.
+OVERCURRENT_FRACTION = 0.9
+OVERCURRENT_TICKS = 5
 
 
 @dataclass
@@ -85,6 +89,8 @@ class PlantNode:
         self._timed_out = True
         self.driver_state = STATE_BRAKED
         self._motion_started_s: float | None = None
+        self._overcurrent_ticks = 0
+        self._overcurrent = False  # latched FAULT, cleared only by FaultInject ClearAll
         self._pending: list[tuple[int, can.Message]] = []
         self.frame_tap: Callable[[can.Message], None] | None = None
         period_ns = round(self._dt_s * 1e9)
@@ -161,6 +167,7 @@ class PlantNode:
     def _inject(self, s: dict[str, float]) -> None:
         if int(s.get("ClearAll", 0)) or int(s["FaultType"]) == 0:
             self.faults = self.faults.cleared()
+            self._overcurrent = False
             log.info("plant: all faults cleared at t=%.2f s", self.t_s)
             return
         types = self.codec.choices("FaultInject", "FaultType")
@@ -187,6 +194,9 @@ class PlantNode:
             self.counters.command_timeouts += 1
             log.warning("plant: command timeout at t=%.2f s: braking", self.t_s)
         mode, left, right = self._cmd
+        if self._driver_faulted():
+            self.driver_state = STATE_FAULT
+            return 0.0, 0.0
         if self._timed_out or not fresh:
             self.driver_state = STATE_TIMEOUT if self._cmd_rx_ns is not None else STATE_BRAKED
             return 0.0, 0.0
@@ -203,6 +213,20 @@ class PlantNode:
             left = nk * left + self._kv * (left - self.state.omega_left_radps)
             right = nk * right + self._kv * (right - self.state.omega_right_radps)
         return max(-vmax, min(vmax, left)), max(-vmax, min(vmax, right))
+
+    def _driver_faulted(self) -> bool:
+        """Driver FAULT (brakes, reported in PlantStatus): an active ``driver_fault``, or
+        overcurrent (latched), which is what a blocked wheel under drive produces."""
+        lim = self.params.current_limit_A
+        st = self.state
+        hot = lim is not None and max(abs(st.i_left_A), abs(st.i_right_A)) >= (
+            OVERCURRENT_FRACTION * lim
+        )
+        self._overcurrent_ticks = self._overcurrent_ticks + 1 if hot else 0
+        if self._overcurrent_ticks >= OVERCURRENT_TICKS and not self._overcurrent:
+            self._overcurrent = True
+            log.warning("plant: overcurrent at t=%.2f s: driver FAULT", self.t_s)
+        return self._overcurrent or self.faults.driver_fault(self.t_s)
 
     def _start_scenario_clock(self) -> None:
         """Scenario onsets count from the start of motion, as the paper's 't = 20 s of

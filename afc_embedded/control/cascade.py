@@ -8,6 +8,7 @@ here: the inner loop runs ``n_outer`` times per outer step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -53,6 +54,7 @@ class TrackingCascade:
         half_track_m: float,
         control_period_s: float,
         n_outer: int,
+        max_wheel_target_radps: float = math.inf,
     ) -> None:
         self.outer = outer
         self.inner = inner
@@ -61,6 +63,8 @@ class TrackingCascade:
         self.dt = control_period_s
         self.n_outer = n_outer
         self.outer_dt = control_period_s * n_outer
+        # Speed supervision: no wheel target above the configured maximum, ever.
+        self.max_target = max_wheel_target_radps
 
     def initial_state(self) -> CascadeState:
         return CascadeState(
@@ -73,7 +77,7 @@ class TrackingCascade:
         outer_state, targets, body, ostatus = s.outer, s.targets, s.body, s.outer_status
         if s.ticks % self.n_outer == 0:
             outer_state, body, ostatus = self.outer.step(s.outer, ref, meas, self.outer_dt)
-            targets = wheel_setpoints(body, self.r, self.b)
+            targets = _clamp(wheel_setpoints(body, self.r, self.b), self.max_target)
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
         status = LawStatus(
@@ -89,9 +93,14 @@ class TrackingCascade:
         self, s: CascadeState, targets: WheelSpeeds, wheels: WheelSpeeds
     ) -> tuple[CascadeState, tuple[float, float]]:
         """Inner loop only, on given wheel targets: the quick-stop ramp of a safe stop."""
+        targets = _clamp(targets, self.max_target)
         left, ul, _ = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, _ = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
         return replace(s, left=left, right=right, targets=targets), (ul, ur)
+
+
+def _clamp(t: WheelSpeeds, lim: float) -> WheelSpeeds:
+    return WheelSpeeds(max(-lim, min(lim, t.left_radps)), max(-lim, min(lim, t.right_radps)))
 
 
 def _override(cls: type[Any], values: dict[str, Any], section: str) -> Any:
@@ -118,4 +127,5 @@ def build_cascade(cfg: ControllerConfig) -> TrackingCascade:
         cfg.geometry.half_track_m,
         cfg.rates.control_period_s,
         n_outer,
+        cfg.safety.max_wheel_target_radps,
     )

@@ -36,9 +36,17 @@ from afc_embedded.runtime.lifecycle import (
     StopReason,
     step_lifecycle,
 )
+from afc_embedded.runtime.plausibility import (
+    PlausibilityParams,
+    PlausibilityState,
+    Verdict,
+    check_sample,
+)
 from afc_embedded.runtime.ports import Port
 from afc_embedded.runtime.receive import drain
+from afc_embedded.runtime.resume import ReferenceClock, resume_clock
 from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
+from afc_embedded.runtime.stop_ramp import StopRamp, ramp_done, ramp_targets, start_ramp
 
 log = logging.getLogger("afc.controller")
 
@@ -50,6 +58,11 @@ CONTROLLER_IDS = {"antifragile": 0, "robust": 1, "adaptive": 2, "resilient": 3}
 ARM_DEBOUNCE = 3
 # Protected streams sent once per control period: NO_NEW_DATA is checked for them per tick.
 SENSOR_STREAMS = ("WheelEncoders", "ImuYawRate")
+# Stops whose cause leaves the encoders untrustworthy (or the law broken): BRAKE at once,
+# no ramp. Every other stop with fresh encoders is a controlled, time-bounded ramp.
+BRAKE_AT_ONCE = frozenset(
+    {StopReason.NOT_FINITE, StopReason.PLAUSIBILITY, StopReason.ENCODER_IMPLAUSIBLE}
+)
 
 
 @dataclass
@@ -109,6 +122,22 @@ class ControllerNode:
         self._seen_overruns = 0
         # Set once a stop has reached BRAKE: from then on only BRAKE until the next arm.
         self._stop_braked = False
+        # The controlled stop in progress (None: none, or it has braked); it outlives the
+        # state that started it (a release goes DISARMED while the ramp still runs).
+        self._ramp: StopRamp | None = None
+        self._ref_clock = ReferenceClock(0.0, 0.0)
+        self._plaus_params = PlausibilityParams(
+            g.wheel_radius_m,
+            g.half_track_m,
+            s.max_wheel_speed_radps,
+            s.max_wheel_accel_radps2,
+            s.yaw_rate_tolerance_radps,
+            s.yaw_rate_persist_s,
+            s.effort_volts,
+            s.stall_speed_radps,
+            s.effort_persist_s,
+        )
+        self._plaus = PlausibilityState()
         self.last_reference: ReferenceSample | None = None
         self.last_errors = (0.0, 0.0, 0.0)
         self.last_volts = (0.0, 0.0)
@@ -191,20 +220,38 @@ class ControllerNode:
             # is a new reference, not a displacement: keep the pose, drop the old counts.
             self.odometry = OdometryState(self.odometry.pose)
             self._last_enc_counter = None
+            self._plaus = PlausibilityState()
         counter = int(sig["E2E_Counter"])
         # The sample interval comes from the sender's counter, not our receive time: receive
         # jitter across processes must not become speed noise.
         steps = 1 if self._last_enc_counter is None else (counter - self._last_enc_counter) % 16
         self._last_enc_counter = counter
         counts = (int(sig["LeftCount"]), int(sig["RightCount"]))
-        self.odometry = update_odometry(
-            self._odo_params, self.odometry, counts, max(steps, 1) * self._enc_cycle_s
-        )
-        limit = self.cfg.safety.max_wheel_speed_radps
-        if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:
-            self.counters.plausibility += 1
-            self._trip = StopReason.PLAUSIBILITY
+        first = self.odometry.counts is None
+        dt_s = max(steps, 1) * self._enc_cycle_s
+        self.odometry = update_odometry(self._odo_params, self.odometry, counts, dt_s)
+        if not first:
+            self._check_plausibility(now_ns, dt_s)
         self.encoders.put(sig, now_ns)
+
+    def _check_plausibility(self, now_ns: int, dt_s: float) -> None:
+        o = self.odometry
+        gyro = float(self.gyro.values["YawRate"]) if self.gyro.fresh(now_ns) else None
+        self._plaus, verdict = check_sample(
+            self._plaus_params,
+            self._plaus,
+            (o.wheel_left_radps, o.wheel_right_radps),
+            dt_s,
+            gyro,
+            self.last_volts,
+        )
+        if verdict is Verdict.OK:
+            return
+        self.counters.plausibility += 1
+        if self.lifecycle.state is NodeState.RUNNING and self._trip is StopReason.NONE:
+            log.error("encoder implausible: %s", verdict.value)
+        over = verdict is Verdict.OVERSPEED
+        self._trip = StopReason.PLAUSIBILITY if over else StopReason.ENCODER_IMPLAUSIBLE
 
     def _on_drive(self, sig: dict[str, float], now_ns: int) -> None:
         # Debounce the arming input: a run/release value counts only after ARM_DEBOUNCE
@@ -249,7 +296,7 @@ class ControllerNode:
                 trip = StopReason.PLANT_FAULT
         done = False
         if self.lifecycle.state is NodeState.RUNNING:
-            t_ref = (now_ns - self._arm_ns) / 1e9
+            t_ref = self._ref_clock.tau((now_ns - self._arm_ns) / 1e9)
             done = t_ref > self.trajectory.duration_s + self.cfg.safety.end_hold_s
         dv = self.drive.values if drive_ok else {}
         run = bool(dv.get("RunRequest", 0))
@@ -266,6 +313,7 @@ class ControllerNode:
             stop_request=bool(dv.get("StopRequest", 0)),
             trip=trip,
             trajectory_done=done,
+            standstill=self._ramp is None,
         )
 
     def _plant_refuses(self, now_ns: int) -> bool:
@@ -285,6 +333,10 @@ class ControllerNode:
             self._arm_ns = now_ns
             self._bus_error_logged = False
             self.cascade_state = self.cascade.initial_state()
+            self._ramp = None
+            self._ref_clock = resume_clock(
+                self.trajectory, self.odometry.pose, self.cfg.safety.resume_accel_mps2
+            )
             log.info(
                 "armed: tracking %s (%.1f s)",
                 getattr(self.trajectory, "name", "?"),
@@ -295,27 +347,47 @@ class ControllerNode:
             self._stop_targets = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
             # A law that failed does not drive the ramp: brake at once.
             self._stop_braked = new.reason is StopReason.NOT_FINITE
+            self._begin_stop(new.reason, now_ns)
             log.warning("%s: %s", new.state.name, new.reason.name)
         elif new.state is NodeState.DISARMED and prev.state is NodeState.RUNNING:
+            self._begin_stop(new.reason, now_ns)
             log.info("disarmed: %s", new.reason.name)
+
+    def _begin_stop(self, reason: StopReason, now_ns: int) -> None:
+        """Leaving RUNNING: a controlled ramp if the encoders can be trusted, else BRAKE."""
+        if reason in BRAKE_AT_ONCE or not self.encoders.fresh(now_ns):
+            self._ramp = None
+            return
+        self._stop_braked = False
+        o, s = self.odometry, self.cfg.safety
+        self._ramp = start_ramp(
+            now_ns,
+            WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps),
+            s.safe_stop_decel_mps2,
+            self.cfg.geometry.wheel_radius_m,
+            s.stop_ramp_margin_s,
+            s.max_wheel_target_radps,
+        )
+        self._stop_targets = ramp_targets(self._ramp, now_ns)
 
     # ----------------------------------------------------------------- commands
     def _command(self, now_ns: int) -> tuple[int, tuple[float, float]]:
         state = self.lifecycle.state
         if state is NodeState.RUNNING:
             return self._track(now_ns)
-        if state is NodeState.SAFE_STOP and self.encoders.fresh(now_ns) and not self._stop_braked:
-            mode, volts = self._ramp_stop()
+        if self._ramp is not None and self.encoders.fresh(now_ns) and not self._stop_braked:
+            mode, volts = self._ramp_stop(now_ns)
             self._stop_braked = mode == MODE_BRAKE
-            return mode, volts
+            if mode == MODE_VOLTAGE:
+                return mode, volts
         # Once braked (ramp done, or no encoder data to ramp on) a stop stays braked: data
         # that comes back later must not restart the ramp from the old speed.
+        self._ramp = None
         self._stop_braked = state is not NodeState.INIT
         return MODE_BRAKE, (0.0, 0.0)
 
     def _track(self, now_ns: int) -> tuple[int, tuple[float, float]]:
-        t_ref = (now_ns - self._arm_ns) / 1e9
-        ref = self.trajectory.sample(t_ref)
+        ref = self._ref_clock.sample(self.trajectory, (now_ns - self._arm_ns) / 1e9)
         self.last_reference = ref
         o = self.odometry
         meas = Measured(o.pose, o.v_mps, o.omega_radps)
@@ -336,21 +408,16 @@ class ControllerNode:
             return MODE_BRAKE, (0.0, 0.0)
         return MODE_VOLTAGE, volts
 
-    def _ramp_stop(self) -> tuple[int, tuple[float, float]]:
-        """Quick stop: wheel-speed targets ramp to zero under the inner loop, then brake."""
-        r = self.cfg.geometry.wheel_radius_m
-        step = self.cfg.safety.safe_stop_decel_mps2 / r * self._dt_s
-        t = self._stop_targets
-        t = WheelSpeeds(_toward_zero(t.left_radps, step), _toward_zero(t.right_radps, step))
+    def _ramp_stop(self, now_ns: int) -> tuple[int, tuple[float, float]]:
+        """Controlled stop: wheel targets ramp to zero under the inner loop, then brake
+        (at standstill, or at the ramp's time bound whatever the encoders say)."""
+        assert self._ramp is not None
+        t = ramp_targets(self._ramp, now_ns)
         self._stop_targets = t
         o = self.odometry
-        if (
-            t.left_radps == 0.0
-            and t.right_radps == 0.0
-            and max(abs(o.wheel_left_radps), abs(o.wheel_right_radps)) < 0.1
-        ):
-            return MODE_BRAKE, (0.0, 0.0)
         wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
+        if ramp_done(self._ramp, now_ns, wheels):
+            return MODE_BRAKE, (0.0, 0.0)
         try:
             self.cascade_state, volts = self.cascade.hold(self.cascade_state, t, wheels)
         except Exception:  # the inner loop is part of the law: never trusted either
@@ -465,12 +532,6 @@ class ControllerNode:
             self._send(
                 "MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0, "RightSetpoint": 0.0}
             )
-
-
-def _toward_zero(x: float, step: float) -> float:
-    if abs(x) <= step:
-        return 0.0
-    return x - step if x > 0 else x + step
 
 
 def _clip(x: float, lim: float) -> float:

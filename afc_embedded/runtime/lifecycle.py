@@ -34,6 +34,8 @@ class StopReason(IntEnum):
     PLAUSIBILITY = 8
     TRAJECTORY_DONE = 9
     PLANT_FAULT = 10
+    # An encoder sample that physics and the gyro contradict (stuck, reversed, jumping).
+    ENCODER_IMPLAUSIBLE = 11
 
 
 # Reasons that mean "the chair's own data or hardware is wrong" rather than "stop asked".
@@ -51,6 +53,8 @@ class LifecycleInputs:
     # A reason the node wants to stop for this tick (stale sensor, NaN, bus error, ...).
     trip: StopReason = StopReason.NONE
     trajectory_done: bool = False
+    # False while a controlled stop is still ramping: no arming until it has braked.
+    standstill: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,6 +85,7 @@ def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
             and not u.stop_request
             and u.sensors_fresh
             and u.trip is StopReason.NONE
+            and u.standstill
         )
         if can_arm and lc.release_seen:
             return Lifecycle(NodeState.RUNNING, StopReason.NONE, False, lc.arm_count + 1)

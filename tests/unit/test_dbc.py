@@ -55,7 +55,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
     ("ControllerStatus", "StopReason"): {
         0: "NONE", 1: "STOP_REQUEST", 2: "DRIVE_COMMAND_LOST", 3: "ENCODER_STALE",
         4: "GYRO_STALE", 5: "NOT_FINITE", 6: "BUS_ERROR", 7: "OVERRUN", 8: "PLAUSIBILITY",
-        9: "TRAJECTORY_DONE", 10: "PLANT_FAULT"},
+        9: "TRAJECTORY_DONE", 10: "PLANT_FAULT", 11: "ENCODER_IMPLAUSIBLE"},
     ("FaultDiagnosis", "Hypothesis"): {
         0: "NOMINAL", 1: "FLAT_LEFT", 2: "FLAT_RIGHT", 3: "BUMP_LEFT", 4: "BUMP_RIGHT",
         5: "SLIP", 15: "UNAVAILABLE"},
@@ -63,7 +63,8 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
         0: "CLEAR", 1: "FLAT_TYRE", 2: "BUMP", 3: "SLIP", 4: "ENCODER_STUCK",
         5: "ENCODER_NOISE", 6: "ENCODER_SPIKE", 7: "ENCODER_DROPOUT", 8: "GYRO_BIAS",
         9: "FRAME_DROP", 10: "FRAME_DELAY", 11: "FRAME_DUPLICATE", 12: "FRAME_CORRUPT",
-        13: "NODE_SILENT", 14: "GYRO_NOISE", 15: "GYRO_STUCK", 16: "BLOCKED"},
+        13: "NODE_SILENT", 14: "GYRO_NOISE", 15: "GYRO_STUCK", 16: "BLOCKED",
+        17: "ENCODER_INVERTED", 18: "ENCODER_JUMP", 19: "DRIVER_FAULT"},
     ("FaultInject", "Wheel"): {0: "LEFT", 1: "RIGHT", 2: "BOTH"},
 }  # fmt: skip
 
