@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from afc_embedded.runtime.controller_node import ARM_DEBOUNCE
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from tests.integration.conftest import Rig
 
 RigFactory = Callable[..., Rig]
+# The documented debounce (docs/safety.md), stated here, not imported from the code.
+ARM_DEBOUNCE = 3
 
 
 def _released_and_silent(rig: Rig) -> int:
