@@ -2,7 +2,8 @@
 
 Watched every executor tick by the harness: the chair's true top speed (from the plant's
 state and its wheel effects, not from the encoders, which may lie) and the delay from the
-first scenario fault's onset to the controller leaving RUNNING.
+first scenario fault's onset to the controller stopping (leaving RUNNING for any reason
+but the end of the route; None when it did not stop).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from afc_embedded.runtime.controller_node import ControllerNode
-from afc_embedded.runtime.lifecycle import NodeState
+from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from sim_plant.model import true_body_rates
 from sim_plant.node import PlantNode
 
@@ -27,8 +28,10 @@ class TruthMonitor:
         st = self.plant.state
         v, _ = true_body_rates(self.plant.params, st, self.plant.faults.effects(st.t_s, st))
         self.max_true_speed_mps = max(self.max_true_speed_mps, abs(v))
-        running = self.controller.lifecycle.state is NodeState.RUNNING
-        if self._was_running and not running:
+        lc = self.controller.lifecycle
+        running = lc.state is NodeState.RUNNING
+        # A stop, not the normal end of the route (TRAJECTORY_DONE has no stop delay).
+        if self._was_running and not running and lc.reason is not StopReason.TRAJECTORY_DONE:
             onset = self.fault_onset_s()
             if self.stop_t_s is None and (onset is None or st.t_s >= onset):
                 self.stop_t_s = st.t_s

@@ -527,7 +527,11 @@ class ControllerNode:
 
     # ----------------------------------------------------------------- shutdown
     def shutdown(self, frames: int = 3) -> None:
-        """Send brake commands before the process goes away (Ctrl-C, end of run)."""
+        """Send brake commands before the process goes away (Ctrl-C, end of run). A node
+        that was driving records the stop (SAFE_STOP, STOP_REQUEST), so what it reports
+        afterwards matches the BRAKE frames it sent."""
+        self._force_stop(StopReason.STOP_REQUEST)
+        self._ramp = None
         for _ in range(frames):
             self._send(
                 "MotorCommand", {"Mode": MODE_BRAKE, "LeftSetpoint": 0.0, "RightSetpoint": 0.0}

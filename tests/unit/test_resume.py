@@ -1,0 +1,69 @@
+"""Resuming the reference away from its start: the nearest point ahead, at a ramped rate."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from afc_embedded.control.types import Pose
+from afc_embedded.planning import builtin
+from afc_embedded.runtime.resume import ReferenceClock, nearest_ahead, resume_clock
+
+TRAJ = builtin("artemic")
+
+
+def test_at_the_start_the_reference_runs_from_zero_at_full_rate() -> None:
+    c = resume_clock(TRAJ, TRAJ.start_pose, 0.2)
+    assert c == ReferenceClock(0.0, 0.0)
+    assert c.tau(1.5) == 1.5 and c.rate(0.0) == 1.0
+
+
+@pytest.mark.parametrize("t_on", [5.0, 21.3, 37.0, 50.0])
+def test_on_the_path_it_resumes_where_the_chair_is(t_on: float) -> None:
+    ref = TRAJ.sample(t_on)
+    tau0 = nearest_ahead(TRAJ, ref.pose)
+    assert abs(tau0 - t_on) < 0.05
+
+
+def test_a_point_behind_the_chair_is_skipped() -> None:
+    ref = TRAJ.sample(20.0)
+    # 5 cm ahead of the reference point, along its heading: the resume point is ahead.
+    pose = Pose(ref.x_m + 0.05 * math.cos(ref.phi_rad), ref.y_m + 0.05 * math.sin(ref.phi_rad),
+                ref.phi_rad)  # fmt: skip
+    tau0 = nearest_ahead(TRAJ, pose)
+    p = TRAJ.sample(tau0)
+    along = (p.x_m - pose.x_m) * math.cos(p.phi_rad) + (p.y_m - pose.y_m) * math.sin(p.phi_rad)
+    assert along >= 0.0 and tau0 > 20.0
+
+
+def test_a_point_facing_the_other_way_is_not_chosen() -> None:
+    ref = TRAJ.sample(20.0)
+    turned = Pose(ref.x_m, ref.y_m, ref.phi_rad + math.pi)
+    tau0 = nearest_ahead(TRAJ, turned)
+    assert math.cos(TRAJ.sample(tau0).phi_rad - turned.phi_rad) > 0.0
+
+
+def test_the_resumed_reference_starts_at_rest_and_accelerates_at_0_2() -> None:
+    ref = TRAJ.sample(20.0)
+    c = resume_clock(TRAJ, ref.pose, 0.2)
+    assert c.tau0_s == pytest.approx(20.0, abs=0.05)
+    v = TRAJ.sample(c.tau0_s).v_mps
+    assert c.ramp_s == pytest.approx(v / 0.2)
+    s0 = c.sample(TRAJ, 0.0)
+    assert s0.v_mps == 0.0 and s0.omega_radps == 0.0
+    dt = 0.01
+    speeds = [c.sample(TRAJ, k * dt).v_mps for k in range(int(2 * c.ramp_s / dt))]
+    accel = max(abs(b - a) / dt for a, b in zip(speeds, speeds[1:], strict=False))
+    assert accel <= 0.2 * 1.05  # the comfort limit, with the path's own speed changes
+    assert max(speeds) <= TRAJ.v_max_mps + 1e-9
+
+
+def test_clock_tau_is_continuous_and_then_runs_at_rate_one() -> None:
+    c = ReferenceClock(10.0, 2.0)
+    assert c.tau(0.0) == 10.0
+    assert c.tau(1.0) == pytest.approx(10.25)
+    assert c.tau(2.0) == pytest.approx(11.0)
+    assert c.tau(3.0) == pytest.approx(12.0)
+    assert c.rate(1.0) == 0.5 and c.rate(5.0) == 1.0
+    assert c.tau(-1.0) == 10.0
