@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pytest
 
 from afc_embedded.config import SafetyConfig
@@ -41,7 +43,7 @@ def test_documented_defaults_are_the_config_defaults() -> None:
 
 
 def _run(
-    samples: list[tuple[tuple[float, float], float | None, tuple[float, float]]],
+    samples: Sequence[tuple[tuple[float, float], float | None, tuple[float, float]]],
     state: PlausibilityState | None = None,
 ) -> list[Verdict]:
     s = state or PlausibilityState()

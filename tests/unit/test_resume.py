@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -54,7 +55,7 @@ def test_the_resumed_reference_starts_at_rest_and_accelerates_at_0_2() -> None:
     assert s0.v_mps == 0.0 and s0.omega_radps == 0.0
     dt = 0.01
     speeds = [c.sample(TRAJ, k * dt).v_mps for k in range(int(2 * c.ramp_s / dt))]
-    accel = max(abs(b - a) / dt for a, b in zip(speeds, speeds[1:], strict=False))
+    accel = max(abs(b - a) / dt for a, b in itertools.pairwise(speeds))
     assert accel <= 0.2 * 1.05  # the comfort limit, with the path's own speed changes
     assert max(speeds) <= TRAJ.v_max_mps + 1e-9
 
