@@ -250,6 +250,9 @@ class ControllerNode:
         self.counters.plausibility += 1
         if self.lifecycle.state is NodeState.RUNNING and self._trip is StopReason.NONE:
             log.error("encoder implausible: %s", verdict.value)
+        if self._ramp is not None:
+            log.error("encoder implausible during the stop ramp (%s): braking", verdict.value)
+            self._ramp = None  # a ramp needs trustworthy wheel speeds
         over = verdict is Verdict.OVERSPEED
         self._trip = StopReason.PLAUSIBILITY if over else StopReason.ENCODER_IMPLAUSIBLE
 

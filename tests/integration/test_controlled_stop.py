@@ -168,3 +168,19 @@ def test_trajectory_end_while_moving_is_a_controlled_stop(
     lc = ctrl.lifecycle
     assert (lc.state, lc.reason) == (NodeState.DISARMED, StopReason.TRAJECTORY_DONE)
     _check_ramp(rig, trace, t_stop)
+
+
+def test_an_encoder_that_lies_during_the_ramp_ends_it_in_brake(rig: Rig) -> None:
+    _at_full_speed(rig)
+    rig.supervisor.stop = True
+    rig.run_for(0.1)
+    assert rig.controller._ramp is not None  # ramping
+    # The right encoder freezes mid-ramp: its speed drops to 0 in one period.
+    from sim_plant.faults import FaultSpec, FaultType, Wheel
+
+    rig.plant.faults = rig.plant.faults.with_fault(
+        FaultSpec(type=FaultType.ENCODER_STUCK, wheel=Wheel.RIGHT, onset_s=rig.plant.t_s)
+    )
+    trace = _trace(rig, 0.05)
+    assert rig.controller._ramp is None
+    assert trace[-1][2] == 0  # BRAKE

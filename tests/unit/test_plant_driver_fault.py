@@ -20,8 +20,11 @@ def _plant(*faults: FaultSpec) -> tuple[PlantNode, can.BusABC, can.BusABC, Wheel
     bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
     peer = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
     p = ChairParams()
-    return PlantNode(bus, WheelchairCodec.from_dbc(), p, FaultSet(p, faults)), bus, peer, (
-        WheelchairCodec.from_dbc()
+    return (
+        PlantNode(bus, WheelchairCodec.from_dbc(), p, FaultSet(p, faults)),
+        bus,
+        peer,
+        (WheelchairCodec.from_dbc()),
     )
 
 
@@ -54,8 +57,8 @@ def test_blocked_wheel_under_drive_is_an_overcurrent_fault_latched() -> None:
         t = _drive(node, peer, tx, 20, t, volts=1.0)
         assert node.driver_state == STATE_FAULT and node._volts == (0.0, 0.0)
         # A FaultInject ClearAll (the test bench's power cycle) clears it.
-        peer.send(tx.encode("FaultInject", {"FaultType": 0, "Wheel": 0, "Amplitude": 0.0,
-                                            "Onset": 0.0, "Duration": 0.0, "ClearAll": 1}))  # fmt: skip
+        clear = {"FaultType": 0, "Wheel": 0, "Amplitude": 0.0, "Onset": 0.0, "Duration": 0.0}
+        peer.send(tx.encode("FaultInject", {**clear, "ClearAll": 1}))
         _drive(node, peer, tx, 3, t, volts=1.0)
         assert node.driver_state == STATE_OK
     finally:
