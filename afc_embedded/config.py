@@ -106,7 +106,7 @@ class ControllerConfig:
                 f"rates.control_period_s ({r.control_period_s}), got {r.outer_period_s}"
             )
         # Timeouts: at least two periods (else one late frame trips), at most 0.5 s
-        # (reliability.md: typical 100-500 ms; a huge timeout is no watchdog at all).
+        # (drives' command watchdogs: typically 100-500 ms; a huge timeout is no watchdog at all).
         for name in ("encoder_timeout_s", "gyro_timeout_s", "drive_timeout_s"):
             _positive(where, f"safety.{name}", getattr(s, name), lo=2 * r.control_period_s, hi=0.5)
         _positive(where, "safety.max_wheel_speed_radps", s.max_wheel_speed_radps, hi=100.0)

@@ -1,4 +1,4 @@
-"""The many-trial figures of shared/spec/reliability.md, in lock-step on the virtual bus.
+"""The many-trial figures of docs/safety.md, in lock-step on the virtual bus.
 
 Run: ``.venv/bin/python benchmarks/bench_safety_trials.py`` (about 3 minutes on 2 cores;
 ``--quick`` for a smoke run). Prints one block per figure:

@@ -94,7 +94,7 @@ BUS = frozenset(
 # Types whose fault belongs to one wheel (or both).
 WHEELED = PHYSICAL | ENCODER
 
-# Paper-notes section 6 defaults; scenario files use them when amplitude is left out.
+# The paper's fault sizes (docs/plant.md); scenario files use them when amplitude is left out.
 DEFAULT_AMPLITUDE: Mapping[FaultType, float] = {
     FaultType.FLAT: 0.04,
     FaultType.BUMP: 0.015,

@@ -58,7 +58,7 @@ UNKNOWN_NAME = "<unknown>"
 FRAME_LENGTH = 8
 STANDARD_ID_MASK = 0x7FF
 
-#: Message names fixed by the protocol (``shared/spec/protocol.md``); code refers to them.
+#: Message names fixed by the protocol (docs/protocol.md); code refers to them.
 EXPECTED_MESSAGES: frozenset[str] = frozenset(
     {
         "DriveCommand",

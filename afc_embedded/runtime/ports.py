@@ -21,7 +21,7 @@ class Port:
 
     def fresh(self, now_ns: int) -> bool:
         # Stale once the age reaches the timeout: with a 3T timeout, two lost frames in a
-        # row pass and the third trips (reliability.md, test 2).
+        # row pass and the third trips (docs/safety.md, W4).
         return self.rx_ns is not None and now_ns - self.rx_ns < self.timeout_ns
 
     def age_s(self, now_ns: int) -> float:

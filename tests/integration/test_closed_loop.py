@@ -1,5 +1,5 @@
 """End to end on the virtual bus, lock-step: the full circuits tracked, and no start before
-an explicit arm (reliability.md, "control signal at switch-on")."""
+an explicit arm (docs/safety.md, S2)."""
 
 from __future__ import annotations
 

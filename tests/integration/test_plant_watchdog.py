@@ -1,6 +1,6 @@
 """Watchdogs across nodes: a dead controller cannot leave the chair driving (the plant's own
 command timeout), and a dead plant stops the controller; restarts need a fresh arm
-(reliability.md, tests 11 and 12)."""
+(docs/safety.md, W7 and W8)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The controller's safety behaviour on the virtual bus, lock-step (reliability.md, "Tests
-with figures"; the many-trial versions are in benchmarks/bench_safety_trials.py)."""
+"""The controller's safety behaviour on the virtual bus, lock-step (docs/safety.md;
+the many-trial versions are in benchmarks/bench_safety_trials.py)."""
 
 from __future__ import annotations
 

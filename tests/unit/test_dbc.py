@@ -1,4 +1,4 @@
-"""The DBC file against the contract in docs/architecture.md and shared/spec/protocol.md."""
+"""The DBC file against the contract in docs/architecture.md and docs/protocol.md."""
 
 from __future__ import annotations
 

@@ -56,7 +56,7 @@ def join_mask(traj: Trajectory, t: np.ndarray, rows: int) -> np.ndarray:
     return near
 
 
-# --- the ARTEMIC circuit against paper-notes section 8 --------------------------------------
+# --- the ARTEMIC circuit against its published figures --------------------------------------
 
 
 def test_artemic_matches_paper_notes_figures() -> None:
