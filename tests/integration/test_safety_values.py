@@ -338,3 +338,16 @@ def test_trajectory_select_does_not_act_before_arming(rig_factory: RigFactory) -
     rig.supervisor.select = 1
     rig.run_for(0.5)
     assert rig.controller.trajectory.name == "figure-eight"
+
+
+def test_blocked_wheel_at_start_is_a_plant_fault(rig_factory: RigFactory) -> None:
+    """A wheel jammed before the start: the inner loop pushes current into the stalled motor,
+    the driver's overcurrent protection reports FAULT, the controller stops (PLANT_FAULT)."""
+    from sim_plant.faults import FaultSpec, FaultType, Wheel
+
+    rig = rig_factory(faults=[FaultSpec(type=FaultType.BLOCKED, wheel=Wheel.LEFT)], record=False)
+    rig.arm()
+    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 5.0)
+    lc = rig.controller.lifecycle
+    assert rig.plant.driver_state == STATE_FAULT
+    assert (lc.state, lc.reason) == (NodeState.FAULT, StopReason.PLANT_FAULT), lc
