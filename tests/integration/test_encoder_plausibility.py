@@ -45,25 +45,20 @@ def test_demo_json_reports_the_stop_delay_and_true_speed(scenario: str, tmp_path
     assert r["max_true_speed_mps"] < 0.5
 
 
-def test_every_builtin_scenario_keeps_the_true_speed_bounded() -> None:
-    results = {}
-    for name in builtin_names():
-        r = _run(name)
-        results[name] = r
-        bound = 1.2 * float(r["v_plan"]) * (0.30 + 0.015) / 0.30  # type: ignore[arg-type]
-        assert float(r["max_true_speed_mps"]) < bound, (name, r["max_true_speed_mps"], bound)  # type: ignore[arg-type]
-    for name in CHAIR:
-        r = results[name]
+@pytest.mark.parametrize("name", [n for n in builtin_names() if n not in SENSOR])
+def test_every_builtin_scenario_keeps_the_true_speed_bounded(name: str) -> None:
+    """(The three sensor-fault scenarios are checked through afc-demo above.)"""
+    r = _run(name)
+    bound = 1.2 * float(r["v_plan"]) * (0.30 + 0.015) / 0.30  # type: ignore[arg-type]
+    assert float(r["max_true_speed_mps"]) < bound, (name, r["max_true_speed_mps"], bound)  # type: ignore[arg-type]
+    if name in CHAIR:
         assert (r["final_state"], r["stop_reason"]) == ("DISARMED", "TRAJECTORY_DONE"), name
         assert r["plausibility_trips"] == 0, name
-    for name in SENSOR:
-        r = results[name]
-        assert r["stop_reason"] == "ENCODER_IMPLAUSIBLE", name
-        assert float(r["stop_delay_s"]) <= 0.5, name  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("scenario", CHAIR)
+@pytest.mark.parametrize("scenario", ["flat-right", "cascade"])
 def test_chair_faults_do_not_trip_plausibility_at_another_seed(scenario: str) -> None:
+    """Seed 7 (gyro noise differs); benchmarks/bench_scenario_sweep.py runs 10 seeds."""
     r = _run(scenario, seed=7)
     assert r["stop_reason"] == "TRAJECTORY_DONE" and r["plausibility_trips"] == 0, r
 
