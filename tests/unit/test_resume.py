@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from afc_embedded.control.types import Pose
@@ -68,3 +69,37 @@ def test_clock_tau_is_continuous_and_then_runs_at_rate_one() -> None:
     assert c.tau(3.0) == pytest.approx(12.0)
     assert c.rate(1.0) == 0.5 and c.rate(5.0) == 1.0
     assert c.tau(-1.0) == 10.0
+
+
+def _first_ahead(pose: Pose, i0: int) -> float:
+    """Brute force: from sample i0 on, the first point not behind the chair."""
+    arr = TRAJ.as_arrays()
+    for i in range(i0, len(arr.t)):
+        along = (arr.x[i] - pose.x_m) * math.cos(arr.phi[i]) + (arr.y[i] - pose.y_m) * math.sin(
+            arr.phi[i]
+        )
+        if along >= 0.0:
+            return float(arr.t[i])
+    return float(arr.t[-1])
+
+
+@pytest.mark.parametrize("t_on", [15.0, 30.0, 60.0])
+def test_ahead_along_a_steep_heading(t_on: float) -> None:
+    """Headings near +-90 degrees (sin dominates): 4 cm ahead of the reference point."""
+    ref = TRAJ.sample(t_on)
+    pose = Pose(ref.x_m + 0.04 * math.cos(ref.phi_rad), ref.y_m + 0.04 * math.sin(ref.phi_rad),
+                ref.phi_rad)  # fmt: skip
+    tau0 = nearest_ahead(TRAJ, pose)
+    arr = TRAJ.as_arrays()
+    d2 = (arr.x - pose.x_m) ** 2 + (arr.y - pose.y_m) ** 2
+    facing = np.cos(arr.phi - pose.phi_rad) > 0.0
+    i0 = int(np.argmin(np.where(facing, d2, np.inf)))
+    assert tau0 == _first_ahead(pose, i0)
+    p = TRAJ.sample(tau0)
+    assert math.hypot(p.x_m - pose.x_m, p.y_m - pose.y_m) < 0.1
+
+
+def test_beyond_the_end_resumes_at_the_last_point() -> None:
+    e = TRAJ.end_pose
+    pose = Pose(e.x_m + 1.0 * math.cos(e.phi_rad), e.y_m + 1.0 * math.sin(e.phi_rad), e.phi_rad)
+    assert nearest_ahead(TRAJ, pose) == float(TRAJ.as_arrays().t[-1])
