@@ -351,3 +351,15 @@ def test_blocked_wheel_at_start_is_a_plant_fault(rig_factory: RigFactory) -> Non
     lc = rig.controller.lifecycle
     assert rig.plant.driver_state == STATE_FAULT
     assert (lc.state, lc.reason) == (NodeState.FAULT, StopReason.PLANT_FAULT), lc
+
+
+def test_stale_plant_status_alone_is_not_a_stop(rig_factory: RigFactory) -> None:
+    """PlantStatus (10 Hz) missing while the sensors are fine: the encoder and gyro
+    watchdogs cover a dead plant, so a lost status stream alone does not stop the chair."""
+    rig = rig_factory(record=False)
+    rig.arm()
+    rig.run_for(0.5)
+    _drop(rig, "PlantStatus")
+    rig.run_for(2.0)
+    assert not rig.controller.plant_status.fresh(rig.now_ns)
+    assert rig.state() is NodeState.RUNNING

@@ -68,3 +68,9 @@ def test_done_at_standstill_only_once_the_targets_are_zero() -> None:
     # 0.1 rad/s is not standstill.
     assert not ramp_done(r, t_zero, WheelSpeeds(0.1, 0.0))
     assert ramp_done(r, t_zero, WheelSpeeds(0.099, 0.0))
+
+
+def test_time_bound_divides_by_the_deceleration() -> None:
+    # 2.0 m/s^2 from 0.36 m/s: 0.18 s + 0.3 s (a product would give 1.02 s).
+    r = start_ramp(0, WheelSpeeds(1.2, 1.0), 2.0, R, 0.3, 2.5)
+    assert r.bound_ns == round((0.18 + 0.3) * 1e9)
