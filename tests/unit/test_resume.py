@@ -103,3 +103,19 @@ def test_beyond_the_end_resumes_at_the_last_point() -> None:
     e = TRAJ.end_pose
     pose = Pose(e.x_m + 1.0 * math.cos(e.phi_rad), e.y_m + 1.0 * math.sin(e.phi_rad), e.phi_rad)
     assert nearest_ahead(TRAJ, pose) == float(TRAJ.as_arrays().t[-1])
+
+
+def test_resumed_sample_rates_are_the_time_derivatives() -> None:
+    """During the rate ramp, a and alpha of the scaled reference are d/dt of its v and
+    omega (finite differences), and dkappa/dt is scaled by the rate."""
+    c = ReferenceClock(20.0, 1.5)
+    h = 1e-4
+    for e in (0.3, 0.75, 1.2):
+        s0, s1, s2 = (c.sample(TRAJ, e + d) for d in (-h, 0.0, h))
+        assert s1.a_mps2 == pytest.approx((s2.v_mps - s0.v_mps) / (2 * h), abs=2e-3)
+        assert s1.alpha_radps2 == pytest.approx(
+            (s2.omega_radps - s0.omega_radps) / (2 * h), abs=2e-3
+        )
+        base = TRAJ.sample(c.tau(e))
+        assert s1.dkappa_dt_1pms == pytest.approx(c.rate(e) * base.dkappa_dt_1pms)
+        assert s1.kappa_1pm == base.kappa_1pm
