@@ -119,3 +119,30 @@ def test_resumed_sample_rates_are_the_time_derivatives() -> None:
         base = TRAJ.sample(c.tau(e))
         assert s1.dkappa_dt_1pms == pytest.approx(c.rate(e) * base.dkappa_dt_1pms)
         assert s1.kappa_1pm == base.kappa_1pm
+
+
+def test_at_start_means_near_the_start_pose_and_facing_its_way() -> None:
+    from afc_embedded.planning import Trajectory
+
+    # A straight route that starts away from the origin, heading north-east.
+    line = Trajectory.from_waypoints([(2.0, 3.0, 0.8), (4.0, 5.0, 0.8), (6.0, 7.0, 0.8)])
+    s0 = line.start_pose
+    assert resume_clock(line, s0, 0.2) == ReferenceClock(0.0, 0.0)
+    assert resume_clock(line, Pose(s0.x_m + 0.03, s0.y_m - 0.03, s0.phi_rad), 0.2).ramp_s == 0.0
+    for dx, dy in ((1.0, 0.0), (0.0, 1.0), (0.04, 0.04)):  # beyond 5 cm in x, in y, diagonally
+        c = resume_clock(line, Pose(s0.x_m + dx, s0.y_m + dy, s0.phi_rad), 0.2)
+        assert c != ReferenceClock(0.0, 0.0), (dx, dy)
+    # At the start but facing away: not a start either.
+    turned = Pose(s0.x_m, s0.y_m, s0.phi_rad + 2.0)
+    assert resume_clock(line, turned, 0.2) != ReferenceClock(0.0, 0.0)
+    fig8 = builtin("figure-eight")  # starts at 45 degrees
+    assert resume_clock(fig8, fig8.start_pose, 0.2) == ReferenceClock(0.0, 0.0)
+
+
+def test_short_rate_ramps_are_kept() -> None:
+    c = ReferenceClock(10.0, 0.5)
+    assert c.rate(0.25) == 0.5
+    assert c.tau(0.25) == pytest.approx(10.0625)
+    ref = TRAJ.sample(20.0)
+    quick = resume_clock(TRAJ, ref.pose, 1.0)  # v ~ 0.21 m/s at 1 m/s^2: 0.21 s
+    assert quick.ramp_s == pytest.approx(TRAJ.sample(quick.tau0_s).v_mps / 1.0)
