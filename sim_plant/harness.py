@@ -32,6 +32,7 @@ from sim_plant.node import PlantNode
 from sim_plant.recording import BusRecorder
 from sim_plant.scenario import load_scenario
 from sim_plant.switch_report import law_report
+from sim_plant.truth_monitor import TruthMonitor
 
 _channels = itertools.count()
 
@@ -102,6 +103,7 @@ class ClosedLoop:
             drive=build_drive(opts.controller, codecs[2]),
         )
         self.scorer = TruthScorer(self.buses[3], codecs[3])
+        self.truth = TruthMonitor(self.plant, self.controller)
         # Order matters in lock-step at equal deadlines: the plant publishes, the supervisor
         # speaks, the controller reads both and commands, the scorer sees all of this tick.
         self.executor = Executor(
@@ -132,6 +134,7 @@ class ClosedLoop:
         stop_when_done = o.duration_s is None
 
         def on_tick(now_ns: int) -> None:
+            self.truth.tick()
             if progress is not None:
                 progress((now_ns - t0) / 1e9)
 
@@ -179,6 +182,8 @@ class ClosedLoop:
             "control_exec_max_ms": stats.exec_max_ns / 1e6,
             "plant_command_timeouts": self.plant.counters.command_timeouts,
             **law_report(c),
+            "plausibility_trips": c.counters.plausibility,
+            **self.truth.report(),
         }
 
     def close(self) -> None:

@@ -12,6 +12,7 @@ Which law and which inner loop a controller name means is decided in ``registry.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Protocol
 
@@ -66,6 +67,7 @@ class TrackingCascade:
         control_period_s: float,
         n_outer: int,
         limits: LimitsParams | None = None,
+        max_wheel_target_radps: float = math.inf,
     ) -> None:
         self.outer = outer
         self.inner = inner
@@ -75,6 +77,8 @@ class TrackingCascade:
         self.n_outer = n_outer
         self.outer_dt = control_period_s * n_outer
         self.limits = limits if limits is not None else LimitsParams()
+        # Speed supervision: no wheel target above the configured maximum, ever.
+        self.max_target = max_wheel_target_radps
 
     def initial_state(self) -> CascadeState:
         return CascadeState(
@@ -113,7 +117,7 @@ class TrackingCascade:
             )
             if lclamped:
                 ostatus = replace(ostatus, clamped=ostatus.clamped + lclamped)
-            targets = wheel_setpoints(body, self.r, self.b)
+            targets = _clamp(wheel_setpoints(body, self.r, self.b), self.max_target)
             fallback = ostatus.fallback
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
@@ -131,9 +135,14 @@ class TrackingCascade:
         self, s: CascadeState, targets: WheelSpeeds, wheels: WheelSpeeds
     ) -> tuple[CascadeState, tuple[float, float]]:
         """Inner loop only, on given wheel targets: the quick-stop ramp of a safe stop."""
+        targets = _clamp(targets, self.max_target)
         left, ul, _ = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, _ = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
         return replace(s, left=left, right=right, targets=targets), (ul, ur)
+
+
+def _clamp(t: WheelSpeeds, lim: float) -> WheelSpeeds:
+    return WheelSpeeds(max(-lim, min(lim, t.left_radps)), max(-lim, min(lim, t.right_radps)))
 
 
 def override(cls: type[Any], values: dict[str, Any], section: str) -> Any:

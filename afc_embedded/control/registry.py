@@ -207,6 +207,7 @@ def build_law(cfg: ControllerConfig, name: str | None = None) -> TrackingCascade
         cfg.rates.control_period_s,
         n_outer,
         limits,
+        cfg.safety.max_wheel_target_radps,
     )
 
 
