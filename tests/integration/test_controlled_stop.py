@@ -148,7 +148,10 @@ def test_ramp_brakes_at_its_time_bound_whatever_the_encoders_say(
     trace = _trace(rig, 2.0)
     first_brake = next(t for t, _, m in trace if m == 0)
     bound_ns = (w0 * 0.30 / DECEL + 0.3) * 1e9
-    assert abs(first_brake - t_stop - bound_ns) <= 2 * T_NS, (first_brake - t_stop, bound_ns)
+    # The stop is seen with the next DriveCommand (20 ms period), and BRAKE goes out on the
+    # first 10 ms tick at or past the bound: never before it, at most 20 + 10 ms after.
+    late_ns = first_brake - t_stop - bound_ns
+    assert -T_NS < late_ns <= 20_000_000 + T_NS, (first_brake - t_stop, bound_ns)
     assert v0 > 0.35
 
 
