@@ -66,6 +66,10 @@ class ControllerConfig:
     # Overrides of the law's parameter dataclasses, by field name; validated on build.
     antifragile: Mapping[str, float] = field(default_factory=dict)
     inner_pid: Mapping[str, float] = field(default_factory=dict)
+    # Feed the diagnosis bank's radii and track into odometry and eq. 18, and blend the
+    # gyro into the heading (docs/diagnosis.md). [diagnosis]: overrides of the bank's params.
+    fault_compensation: bool = False
+    diagnosis: Mapping[str, float] = field(default_factory=dict)
 
     def validate(self, where: str = "config") -> ControllerConfig:
         if self.controller not in CONTROLLERS:
@@ -107,14 +111,25 @@ class ControllerConfig:
                 f"{where}: safety.overrun_budget: expected an integer in 1..100, "
                 f"got {s.overrun_budget!r}"
             )
-        for section in ("antifragile", "inner_pid"):
+        for section in ("antifragile", "inner_pid", "diagnosis"):
             for k, v in getattr(self, section).items():
                 if not isinstance(v, (int, float, bool)) or not math.isfinite(float(v)):
                     raise ConfigError(
                         f"{where}: {section}.{k}: expected a finite number, got {v!r}"
                     )
+        if not isinstance(self.fault_compensation, bool):
+            raise ConfigError(
+                f"{where}: fault_compensation: expected true or false, "
+                f"got {self.fault_compensation!r}"
+            )
         # The law's own parameter checks (unknown keys, signs) run now, before any bus opens.
         from afc_embedded.control.cascade import build_cascade
+        from afc_embedded.runtime.diagnosis_task import bank_params
+
+        try:
+            bank_params(self)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
 
         try:
             build_cascade(self)
@@ -165,17 +180,23 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             top[key] = _section(where, RateConfig, value, key)
         elif key == "safety":
             top[key] = _section(where, SafetyConfig, value, key)
-        elif key in ("antifragile", "inner_pid"):
+        elif key in ("antifragile", "inner_pid", "diagnosis"):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
             top[key] = dict(value)
-        elif key in ("controller", "trajectory", "trajectory_scale", "waypoints_file"):
+        elif key in (
+            "controller",
+            "trajectory",
+            "trajectory_scale",
+            "waypoints_file",
+            "fault_compensation",
+        ):
             top[key] = value
         else:
             raise ConfigError(
                 f"{where}: unknown key {key!r}; expected controller, trajectory, "
-                "trajectory_scale, waypoints_file, [geometry], [rates], [safety], "
-                "[antifragile], [inner_pid]"
+                "trajectory_scale, waypoints_file, fault_compensation, [geometry], [rates], "
+                "[safety], [antifragile], [inner_pid], [diagnosis]"
             )
     try:
         out = replace(cfg, **top)

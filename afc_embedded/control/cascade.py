@@ -22,12 +22,13 @@ from afc_embedded.control.inner_pid import (
     SingularPerturbationPid,
     SingularPerturbationPidParams,
 )
-from afc_embedded.control.kinematics import wheel_setpoints
+from afc_embedded.control.kinematics import wheel_setpoints, wheel_setpoints_for
 from afc_embedded.control.types import (
     BodyCommand,
     LawStatus,
     Measured,
     ReferenceSample,
+    WheelGeometry,
     WheelSpeeds,
 )
 from afc_embedded.errors import ConfigError
@@ -68,12 +69,23 @@ class TrackingCascade:
         )
 
     def step(
-        self, s: CascadeState, ref: ReferenceSample, meas: Measured, wheels: WheelSpeeds
+        self,
+        s: CascadeState,
+        ref: ReferenceSample,
+        meas: Measured,
+        wheels: WheelSpeeds,
+        geometry: WheelGeometry | None = None,
     ) -> tuple[CascadeState, tuple[float, float], LawStatus]:
+        """``geometry``: the estimated wheel radii and track for eq. 18 (fault
+        compensation); None uses the nominal ones."""
         outer_state, targets, body, ostatus = s.outer, s.targets, s.body, s.outer_status
         if s.ticks % self.n_outer == 0:
             outer_state, body, ostatus = self.outer.step(s.outer, ref, meas, self.outer_dt)
-            targets = wheel_setpoints(body, self.r, self.b)
+            targets = (
+                wheel_setpoints(body, self.r, self.b)
+                if geometry is None
+                else wheel_setpoints_for(body, geometry)
+            )
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
         status = LawStatus(

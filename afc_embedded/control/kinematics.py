@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from afc_embedded.control.types import BodyCommand, Pose, WheelSpeeds
+from afc_embedded.control.types import BodyCommand, Pose, WheelGeometry, WheelSpeeds
 
 _TWO_PI = 2.0 * math.pi
 
@@ -18,6 +18,7 @@ __all__ = [
     "error_rates",
     "tracking_errors",
     "wheel_setpoints",
+    "wheel_setpoints_for",
     "wrap_angle",
 ]
 
@@ -66,6 +67,16 @@ def wheel_setpoints(cmd: BodyCommand, r: float, b: float) -> WheelSpeeds:
     return WheelSpeeds(
         left_radps=(cmd.v_mps - b * cmd.omega_radps) / r,
         right_radps=(cmd.v_mps + b * cmd.omega_radps) / r,
+    )
+
+
+def wheel_setpoints_for(cmd: BodyCommand, g: WheelGeometry) -> WheelSpeeds:
+    """Eq. 18 with each wheel's own radius (fault compensation): the contact speeds
+    v -+ b omega, divided by the radius that wheel really rolls on."""
+    b = g.half_track_m
+    return WheelSpeeds(
+        left_radps=(cmd.v_mps - b * cmd.omega_radps) / g.radius_left_m,
+        right_radps=(cmd.v_mps + b * cmd.omega_radps) / g.radius_right_m,
     )
 
 

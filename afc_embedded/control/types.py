@@ -86,3 +86,15 @@ class LawStatus:
 def all_finite(*xs: float) -> bool:
     """True when every argument is a finite float (no NaN, no Inf)."""
     return all(math.isfinite(x) for x in xs)
+
+
+@dataclass(frozen=True, slots=True)
+class WheelGeometry:
+    """The chair's geometry as a law uses it: each wheel's rolling radius and the half-track.
+
+    Nominal by default; with fault compensation it comes from the diagnosis bank's estimates.
+    """
+
+    radius_left_m: float
+    radius_right_m: float
+    half_track_m: float

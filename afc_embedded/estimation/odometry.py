@@ -1,7 +1,9 @@
 """Wheel odometry from cumulative, wrapping encoder counts (pure).
 
-The controller keeps the *nominal* wheel radius: when a tyre goes flat on the real chair its
-odometry drifts, exactly as on a real chair. That drift is what the faulted scenarios score.
+By default the controller keeps the *nominal* wheel radius: when a tyre goes flat on the real
+chair its odometry drifts, exactly as on a real chair. That drift is what the faulted
+scenarios score. With fault compensation the node passes the diagnosis bank's geometry (each
+wheel's radius, the track) and the gyro's yaw rate, blended into the heading increment.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from afc_embedded.control.types import Pose
+from afc_embedded.control.types import Pose, WheelGeometry
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,18 +48,36 @@ def wrapped_delta(new: int, old: int, modulus: int) -> int:
 
 
 def update_odometry(
-    p: OdometryParams, s: OdometryState, counts: tuple[int, int], dt_s: float
+    p: OdometryParams,
+    s: OdometryState,
+    counts: tuple[int, int],
+    dt_s: float,
+    geometry: WheelGeometry | None = None,
+    yaw_rate_radps: float | None = None,
+    gyro_weight: float = 0.0,
 ) -> OdometryState:
-    """Integrate one encoder sample taken ``dt_s`` after the previous one."""
+    """Integrate one encoder sample taken ``dt_s`` after the previous one.
+
+    ``geometry`` replaces the nominal radius and half-track (fault compensation). With a
+    finite ``yaw_rate_radps`` (bias removed) the heading increment is
+    ``(1 - gyro_weight) * encoders + gyro_weight * yaw_rate * dt_s``.
+    """
     if s.counts is None or dt_s <= 0:
         return OdometryState(s.pose, counts, 0.0, 0.0, 0.0, 0.0)
     rad_per_count = 2.0 * math.pi / p.counts_per_rev
     dl = wrapped_delta(counts[0], s.counts[0], p.count_modulus) * rad_per_count
     dr = wrapped_delta(counts[1], s.counts[1], p.count_modulus) * rad_per_count
-    ds_l = dl * p.wheel_radius_m
-    ds_r = dr * p.wheel_radius_m
+    if geometry is None:
+        r_l = r_r = p.wheel_radius_m
+        b = p.half_track_m
+    else:
+        r_l, r_r, b = geometry.radius_left_m, geometry.radius_right_m, geometry.half_track_m
+    ds_l = dl * r_l
+    ds_r = dr * r_r
     ds = 0.5 * (ds_r + ds_l)
-    dphi = (ds_r - ds_l) / (2.0 * p.half_track_m)
+    dphi = (ds_r - ds_l) / (2.0 * b)
+    if yaw_rate_radps is not None and gyro_weight > 0.0 and math.isfinite(yaw_rate_radps):
+        dphi += gyro_weight * (yaw_rate_radps * dt_s - dphi)
     # Midpoint heading: exact for constant-curvature motion to second order.
     mid = s.pose.phi_rad + 0.5 * dphi
     phi = math.remainder(s.pose.phi_rad + dphi, 2.0 * math.pi)

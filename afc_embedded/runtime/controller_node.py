@@ -29,6 +29,7 @@ from afc_embedded.estimation.odometry import (
 from afc_embedded.planning import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import Clock
+from afc_embedded.runtime.diagnosis_task import GYRO_HEADING_WEIGHT, DiagnosisTask
 from afc_embedded.runtime.lifecycle import (
     Lifecycle,
     LifecycleInputs,
@@ -99,6 +100,7 @@ class ControllerNode:
         self.counters = ControllerCounters()
         self.cascade: TrackingCascade = build_cascade(config)
         self.cascade_state: CascadeState = self.cascade.initial_state()
+        self.diagnosis = DiagnosisTask(config)
         self._dt_s = r.control_period_s
         self._enc_cycle_s = codec.cycle_time_s("WheelEncoders")
         self._last_enc_counter: int | None = None
@@ -135,6 +137,12 @@ class ControllerNode:
                     self._send_tracking,
                     offset_ns=period_ns // 2,
                 ),
+                PeriodicTask(
+                    "diagnosis",
+                    int(codec.cycle_time_s("FaultDiagnosis") * 1e9),
+                    lambda now_ns: self._send("FaultDiagnosis", self.diagnosis.signals()),
+                    offset_ns=period_ns // 2,
+                ),
             ],
         )
         # Looked up once: the control tick reads its own stats every period.
@@ -146,6 +154,7 @@ class ControllerNode:
         # A trip raised after last tick's lifecycle step (a frame we could not encode) is
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
+        self.diagnosis.tick(now_ns, self.encoders, self.gyro)
         self._check_overrun()
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
@@ -198,7 +207,13 @@ class ControllerNode:
         self._last_enc_counter = counter
         counts = (int(sig["LeftCount"]), int(sig["RightCount"]))
         self.odometry = update_odometry(
-            self._odo_params, self.odometry, counts, max(steps, 1) * self._enc_cycle_s
+            self._odo_params,
+            self.odometry,
+            counts,
+            max(steps, 1) * self._enc_cycle_s,
+            self.diagnosis.geometry(),  # fault compensation (None: nominal geometry)
+            self.diagnosis.yaw_rate(self.gyro),
+            GYRO_HEADING_WEIGHT,
         )
         limit = self.cfg.safety.max_wheel_speed_radps
         if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:
@@ -322,7 +337,7 @@ class ControllerNode:
         wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
         try:
             self.cascade_state, volts, status = self.cascade.step(
-                self.cascade_state, ref, meas, wheels
+                self.cascade_state, ref, meas, wheels, self.diagnosis.geometry()
             )
         except Exception:  # a law must never take the chair down with it
             log.exception("control law raised; safe stop")

@@ -1,0 +1,56 @@
+"""Fault compensation: the geometry the controller uses, from the diagnosis bank (pure).
+
+The gyro measures yaw, so the bank sees each radius only relative to the track: it
+estimates rho_j = r_j * b_nominal / b. Radius and track are told apart by one more fact, the
+one a fitter uses when calibrating a chair: while the bank says NOMINAL, the mean of the
+two radii is the nominal radius. The ratio s = r_nominal / mean(rho_L, rho_R) learnt then
+gives the track (b = s b_nominal) and the radii (r_j = s rho_j); it is frozen while a fault
+is decided, so a flat tyre changes the flat wheel's radius and nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from afc_embedded.control.types import WheelGeometry
+from afc_embedded.estimation.diagnosis import BankOutput
+from afc_embedded.estimation.hypotheses import Hypothesis
+
+__all__ = ["CompensationParams", "CompensationState", "update_compensation"]
+
+
+@dataclass(frozen=True, slots=True)
+class CompensationParams:
+    wheel_radius_m: float = 0.30
+    half_track_m: float = 0.30
+    # Time constant of the track-scale estimate while NOMINAL (it must not follow noise).
+    scale_tau_s: float = 5.0
+    # Bounds on the learnt scale: outside them the geometry is not believed (stays nominal).
+    max_scale_error: float = 0.10
+
+
+@dataclass(frozen=True, slots=True)
+class CompensationState:
+    scale: float = 1.0
+    geometry: WheelGeometry | None = None
+
+
+def update_compensation(
+    p: CompensationParams, s: CompensationState, out: BankOutput, dt_s: float
+) -> CompensationState:
+    """Advance the track-scale estimate by ``dt_s`` and return the geometry to use."""
+    rl, rr = out.radius_left_m, out.radius_right_m
+    if not (math.isfinite(rl) and math.isfinite(rr) and rl > 0.0 and rr > 0.0):
+        return s
+    scale = s.scale
+    if out.hypothesis is Hypothesis.NOMINAL and out.moving:
+        target = p.wheel_radius_m / (0.5 * (rl + rr))
+        if abs(target - 1.0) <= p.max_scale_error:
+            a = min(1.0, dt_s / p.scale_tau_s)
+            scale += a * (target - scale)
+    if out.hypothesis is Hypothesis.UNAVAILABLE:
+        # A lying sensor: keep the last geometry (or nominal), learn nothing.
+        return s
+    geometry = WheelGeometry(rl * scale, rr * scale, p.half_track_m * scale)
+    return CompensationState(scale, geometry)

@@ -1,0 +1,418 @@
+"""The fault-diagnosis filter bank: one Kalman filter per hypothesis, encoders in, gyro as
+the measurement, posterior probabilities out (pure: numbers in, numbers out, explicit dt).
+
+Every filter is the chair's yaw kinematics, with the parameters of one hypothesis free:
+
+    omega_gyro = (r_R(theta_R) Omega_R - r_L(theta_L) Omega_L) / (2 b) + b_g + noise
+    r_j(theta) = r_j + c_j cos(N theta_j) + s_j sin(N theta_j)      (an eccentric shaft: bump)
+
+with wheel speeds Omega_j and angles theta_j from the encoders, b the nominal half-track and
+N the motor-shaft turns per wheel turn. The state (the same seven numbers in every filter) is
+
+    x = [r_L, r_R, c_L, s_L, c_R, s_R, b_g]
+
+and the measurement is linear in it, so each filter is a linear Kalman filter (filterpy's
+``KalmanFilter``, Joseph-form update) whose H row is built from the encoders every tick. The
+hypotheses differ only in which parameters may move and how fast (Q) and which may be
+non-zero at all (P0); ``docs/diagnosis.md`` gives every matrix and the reason for it.
+
+The bank updates every ``rows_per_update`` ticks with that many rows at once (one per
+tick): the filters' cost is paid once per outer-loop period, the bump's 10 Hz signal is not
+averaged away. Mode probabilities follow a Markov switching model in the log domain (no
+underflow), with a floor so that no hypothesis can be ruled out for good.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from afc_embedded.estimation.hypotheses import FILTERED, Hypothesis
+from afc_embedded.estimation.odometry import wrapped_delta
+
+__all__ = ["BankParams", "BankOutput", "DiagnosisBank", "STATE_NAMES"]
+
+STATE_NAMES = ("r_left", "r_right", "c_left", "s_left", "c_right", "s_right", "gyro_bias")
+_RL, _RR, _CL, _SL, _CR, _SR, _BG = range(7)
+_LOG_2PI = math.log(2.0 * math.pi)
+_LEFT = frozenset({Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT})
+
+
+@dataclass(frozen=True, slots=True)
+class BankParams:
+    """Everything the bank knows about the chair and its own tuning (SI units)."""
+
+    wheel_radius_m: float = 0.30
+    half_track_m: float = 0.30
+    counts_per_rev: int = 32768
+    count_modulus: int = 1 << 24
+    # Motor-shaft turns per wheel turn (the gearbox): the harmonic of an eccentric shaft.
+    shaft_turns_per_wheel_turn: float = 32.0
+    control_period_s: float = 0.010
+    rows_per_update: int = 5
+    # Measurement noise per row: gyro white noise and the quantisation of the encoder speed.
+    gyro_noise_radps: float = 0.002
+    speed_noise_radps: float = 0.006
+    # Initial uncertainty: the radii (calibration), the bias, a bump's harmonic amplitudes.
+    radius_sigma0_m: float = 0.01
+    bias_sigma0_radps: float = 0.01
+    bump_sigma0_m: float = 0.01
+    # Process noise, as random-walk rates (sigma per sqrt(second)).
+    radius_drift_m: float = 1.0e-5  # a healthy tyre: fixed, once calibrated
+    radius_flat_m: float = 8.0e-3  # a tyre losing air: 4 cm over about 5 s
+    radius_bump_m: float = 2.0e-3  # the bump's mean raise (half its amplitude)
+    bump_walk_m: float = 1.0e-3
+    bias_drift_radps: float = 1.0e-4
+    bias_step_radps: float = 0.03
+    # Markov switching: probability per second of leaving a hypothesis; probability floor.
+    switch_rate_per_s: float = 0.02
+    probability_floor: float = 1.0e-4
+    # A row whose normalised innovation exceeds this in EVERY filter is a sensor lie: dropped.
+    gate_sigma: float = 6.0
+    # Decision with hysteresis: a hypothesis takes over when its probability stays above
+    # ``decide_probability`` for ``dwell_s``; until then the previous decision stands.
+    decide_probability: float = 0.9
+    dwell_s: float = 0.5
+    # A wheel's fault is a bump (not a flat) when the bump filter sees a shaft harmonic of
+    # at least this peak-to-peak radius change, m.
+    bump_min_m: float = 0.005
+    # Seconds of driving before any decision: the calibration of the radii settles first.
+    settle_s: float = 3.0
+    # Rows only count while the chair moves: at rest they tell nothing about the radii.
+    min_wheel_speed_radps: float = 0.2
+    # Seconds of consecutive gated rows after which the verdict is UNAVAILABLE.
+    unavailable_after_s: float = 0.2
+    # Wheel speeds above this are a lying encoder (the node's plausibility limit).
+    max_wheel_speed_radps: float = 8.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"diagnosis.{f.name}: expected a finite number, got {v!r}")
+            if v <= 0:
+                raise ValueError(f"diagnosis.{f.name}: expected a number > 0, got {v!r}")
+        if not isinstance(self.rows_per_update, int) or not 1 <= self.rows_per_update <= 50:
+            raise ValueError(
+                f"diagnosis.rows_per_update: expected an integer 1..50, got {self.rows_per_update!r}"
+            )
+        if not 0.5 < self.decide_probability < 1.0:
+            raise ValueError(
+                "diagnosis.decide_probability: expected 0.5 < p < 1, "
+                f"got {self.decide_probability!r}"
+            )
+        if not self.probability_floor < 1.0 / len(FILTERED):
+            raise ValueError("diagnosis.probability_floor: expected < 1 / number of hypotheses")
+
+
+@dataclass(frozen=True, slots=True)
+class BankOutput:
+    """The bank's view after one tick. Radii are in metres as seen with the nominal track."""
+
+    hypothesis: Hypothesis
+    probability: float
+    probabilities: tuple[float, ...]
+    radius_left_m: float
+    radius_right_m: float
+    gyro_bias_radps: float
+    bump_left_m: float = 0.0
+    bump_right_m: float = 0.0
+    rows_used: int = 0
+    rows_gated: int = 0
+    moving: bool = False
+
+
+@dataclass
+class _History:
+    """The last three encoder angles and gyro rates: rows use a centred wheel speed."""
+
+    theta: list[tuple[float, float]] = field(default_factory=list)
+    gyro: list[float] = field(default_factory=list)
+
+
+class DiagnosisBank:
+    """The bank. ``step`` once per control tick with the newest samples (None: none came)."""
+
+    def __init__(self, p: BankParams | None = None) -> None:
+        self.p = p = p or BankParams()
+        self.hypotheses = FILTERED
+        self._n = len(FILTERED)
+        self._filters = [self._make_filter(h) for h in FILTERED]
+        self._log_mu = np.full(self._n, -math.log(self._n))
+        self._mu = np.full(self._n, 1.0 / self._n)
+        self._window_s = p.rows_per_update * p.control_period_s
+        leave = min(0.5, p.switch_rate_per_s * self._window_s)
+        m = np.full((self._n, self._n), leave / (self._n - 1))
+        np.fill_diagonal(m, 1.0 - leave)
+        # Rows are "from", columns "to": mu_prior[j] = sum_i mu[i] M[i, j].
+        self._log_m = np.log(m)
+        self._k_scale = 2.0 * math.pi / p.counts_per_rev
+        self._last_counts: tuple[int, int] | None = None
+        self._theta = (0.0, 0.0)
+        self._hist = _History()
+        self._rows_h: list[list[float]] = []
+        self._rows_z: list[float] = []
+        self._decision = Hypothesis.NOMINAL
+        self._candidate = Hypothesis.NOMINAL
+        self._candidate_s = 0.0
+        self._gated_run = 0
+        self.rows_used = 0
+        self.rows_gated = 0
+        self._moving = False
+        self._moving_s = 0.0
+        self._out = self._output()
+
+    # ------------------------------------------------------------------ construction
+    def _make_filter(self, h: Hypothesis) -> KalmanFilter:
+        p = self.p
+        kf = KalmanFilter(dim_x=7, dim_z=p.rows_per_update)
+        kf.x = np.array([[p.wheel_radius_m], [p.wheel_radius_m], [0.0], [0.0], [0.0], [0.0], [0.0]])
+        kf.F = np.eye(7)
+        p0 = np.zeros(7)
+        p0[_RL] = p0[_RR] = p.radius_sigma0_m**2
+        p0[_BG] = p.bias_sigma0_radps**2
+        q = np.zeros(7)
+        q[_RL] = q[_RR] = p.radius_drift_m**2
+        q[_BG] = p.bias_drift_radps**2
+        if h is Hypothesis.FLAT_LEFT:
+            q[_RL] = p.radius_flat_m**2
+        elif h is Hypothesis.FLAT_RIGHT:
+            q[_RR] = p.radius_flat_m**2
+        elif h is Hypothesis.BUMP_LEFT:
+            q[_RL] = p.radius_bump_m**2
+            p0[_CL] = p0[_SL] = p.bump_sigma0_m**2
+            q[_CL] = q[_SL] = p.bump_walk_m**2
+        elif h is Hypothesis.BUMP_RIGHT:
+            q[_RR] = p.radius_bump_m**2
+            p0[_CR] = p0[_SR] = p.bump_sigma0_m**2
+            q[_CR] = q[_SR] = p.bump_walk_m**2
+        elif h is Hypothesis.GYRO_BIAS:
+            q[_BG] = p.bias_step_radps**2
+        kf.P = np.diag(p0)
+        # Q is a rate: scaled to the update interval (random walk: variance grows with t).
+        kf.Q = np.diag(q) * (p.rows_per_update * p.control_period_s)
+        return kf
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, counts: tuple[int, int] | None, yaw_rate_radps: float | None) -> BankOutput:
+        """One control tick: the newest encoder counts and gyro rate, or None if none came.
+
+        A missing or non-finite sample breaks the row history (no row across a gap).
+        """
+        p = self.p
+        ok = (
+            counts is not None
+            and yaw_rate_radps is not None
+            and math.isfinite(yaw_rate_radps)
+            and self._advance(counts)
+        )
+        if not ok:
+            self._hist = _History()
+            if counts is None:
+                self._last_counts = None
+            return self._out
+        assert yaw_rate_radps is not None
+        h = self._hist
+        h.theta.append(self._theta)
+        h.gyro.append(yaw_rate_radps)
+        if len(h.theta) > 3:
+            del h.theta[0]
+            del h.gyro[0]
+        if len(h.theta) == 3:
+            self._add_row()
+        if len(self._rows_z) >= p.rows_per_update:
+            self._update()
+        return self._out
+
+    def _advance(self, counts: tuple[int, int]) -> bool:
+        p = self.p
+        if self._last_counts is None:
+            self._last_counts = counts
+            return True
+        dl = wrapped_delta(counts[0], self._last_counts[0], p.count_modulus) * self._k_scale
+        dr = wrapped_delta(counts[1], self._last_counts[1], p.count_modulus) * self._k_scale
+        self._last_counts = counts
+        lim = p.max_wheel_speed_radps * p.control_period_s
+        if abs(dl) > lim or abs(dr) > lim:
+            # The encoder check of the node rejects this sample too: never a row from it.
+            self.rows_gated += 1
+            return False
+        self._theta = (self._theta[0] + dl, self._theta[1] + dr)
+        return True
+
+    def _add_row(self) -> None:
+        p = self.p
+        (l0, r0), (l1, r1), (l2, r2) = self._hist.theta
+        inv = 1.0 / (2.0 * p.control_period_s)
+        wl = (l2 - l0) * inv  # centred: the speed at the middle sample, where the gyro is
+        wr = (r2 - r0) * inv
+        self._moving = max(abs(wl), abs(wr)) >= p.min_wheel_speed_radps
+        n = p.shaft_turns_per_wheel_turn
+        k = 1.0 / (2.0 * p.half_track_m)
+        al, ar = n * l1, n * r1
+        row = [
+            -wl * k,
+            wr * k,
+            -wl * k * math.cos(al),
+            -wl * k * math.sin(al),
+            wr * k * math.cos(ar),
+            wr * k * math.sin(ar),
+            1.0,
+        ]
+        self._rows_h.append(row)
+        self._rows_z.append(self._hist.gyro[1])
+
+    def _update(self) -> None:
+        p = self.p
+        h_all = np.array(self._rows_h)
+        z_all = np.array(self._rows_z).reshape(-1, 1)
+        self._rows_h.clear()
+        self._rows_z.clear()
+        if not self._moving:
+            # At rest only the bias is seen, equally by every filter: no evidence to weigh.
+            for kf in self._filters:
+                kf.predict()
+            self._out = self._output()
+            return
+        # Gate: a row no filter can explain (a spike, a stuck encoder, a gyro jump) is a
+        # sensor fault, not a tyre fault; it is dropped before any filter learns from it.
+        keep = np.ones(len(z_all), dtype=bool)
+        var_r = p.gyro_noise_radps**2 + (p.speed_noise_radps * p.wheel_radius_m) ** 2 / (
+            2.0 * p.half_track_m**2
+        )
+        best = np.full(len(z_all), np.inf)
+        for kf in self._filters:
+            nu = z_all - h_all @ kf.x
+            s = np.einsum("ij,jk,ik->i", h_all, kf.P + kf.Q, h_all) + var_r
+            best = np.minimum(best, np.abs(nu[:, 0]) / np.sqrt(s))
+        keep = best <= p.gate_sigma
+        n_bad = int(np.count_nonzero(~keep))
+        self.rows_gated += n_bad
+        self._gated_run = self._gated_run + n_bad if n_bad else 0
+        if not keep.any():
+            for kf in self._filters:
+                kf.predict()
+            self._out = self._output()
+            return
+        hk, zk = h_all[keep], z_all[keep]
+        r = np.eye(len(zk)) * var_r
+        loglik = np.empty(self._n)
+        for i, kf in enumerate(self._filters):
+            kf.predict()
+            kf.update(zk, R=r, H=hk)
+            y = kf.y
+            _, logdet = np.linalg.slogdet(kf.S)
+            loglik[i] = -0.5 * (float((y.T @ kf.SI @ y)[0, 0]) + logdet + len(zk) * _LOG_2PI)
+        self.rows_used += len(zk)
+        self._moving_s += self._window_s
+        # Markov switching, then Bayes, in logs: log mu_j += log sum_i mu_i M_ij + loglik_j.
+        prior = np.logaddexp.reduce(self._log_mu[:, None] + self._log_m, axis=0)
+        post = prior + loglik
+        post -= np.logaddexp.reduce(post)
+        mu = np.maximum(np.exp(post), p.probability_floor)
+        mu /= mu.sum()
+        self._mu = mu
+        self._log_mu = np.log(mu)
+        self._decide(self._window_s)
+        self._out = self._output()
+
+    def _decide(self, dt_s: float) -> None:
+        p = self.p
+        if self._gated_run * p.control_period_s >= p.unavailable_after_s:
+            self._decision = Hypothesis.UNAVAILABLE
+            self._candidate, self._candidate_s = Hypothesis.UNAVAILABLE, 0.0
+            return
+        top, prob = self._leading()
+        if self._moving_s < p.settle_s:
+            return
+        if prob < p.decide_probability or top is self._decision:
+            self._candidate, self._candidate_s = self._decision, 0.0
+            if self._decision is Hypothesis.UNAVAILABLE and self._gated_run == 0:
+                self._decision = Hypothesis.NOMINAL
+            return
+        if top is self._candidate:
+            self._candidate_s += dt_s
+        else:
+            self._candidate, self._candidate_s = top, dt_s
+        if self._candidate_s >= p.dwell_s - 1e-9:
+            self._decision = top
+
+    def _leading(self) -> tuple[Hypothesis, float]:
+        """The leading hypothesis and its probability, a wheel's flat and bump pooled.
+
+        A flat tyre and a bump both change one wheel's radius; once a flat has settled the
+        bump filter explains it as well as the flat filter does (it only adds a harmonic
+        it finds to be zero). So the bank first asks WHICH wheel (the pooled probability),
+        then WHAT: a bump if the bump filter leads and sees a shaft harmonic.
+        """
+        mu = self._mu
+        i = {h: k for k, h in enumerate(self.hypotheses)}
+        groups = (
+            (Hypothesis.NOMINAL, float(mu[i[Hypothesis.NOMINAL]])),
+            (Hypothesis.GYRO_BIAS, float(mu[i[Hypothesis.GYRO_BIAS]])),
+            (self._wheel(Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT, _CL, _SL), 0.0),
+            (self._wheel(Hypothesis.FLAT_RIGHT, Hypothesis.BUMP_RIGHT, _CR, _SR), 0.0),
+        )
+        best, best_p = Hypothesis.NOMINAL, -1.0
+        for h, pr in groups:
+            if h in (Hypothesis.NOMINAL, Hypothesis.GYRO_BIAS):
+                q = pr
+            else:
+                flat = Hypothesis.FLAT_LEFT if h in _LEFT else Hypothesis.FLAT_RIGHT
+                bump = Hypothesis.BUMP_LEFT if h in _LEFT else Hypothesis.BUMP_RIGHT
+                q = float(mu[i[flat]] + mu[i[bump]])
+            if q > best_p:
+                best, best_p = h, q
+        return best, best_p
+
+    def _wheel(self, flat: Hypothesis, bump: Hypothesis, ci: int, si: int) -> Hypothesis:
+        mu = self._mu
+        kb = self.hypotheses.index(bump)
+        kf = self.hypotheses.index(flat)
+        x = self._filters[kb].x
+        amp = 2.0 * math.hypot(float(x[ci, 0]), float(x[si, 0]))
+        return bump if mu[kb] >= mu[kf] and amp >= self.p.bump_min_m else flat
+
+    # ------------------------------------------------------------------ outputs
+    def _output(self) -> BankOutput:
+        mu = self._mu
+        est = self._estimate()
+        prob = self._probability(self._decision)
+        return BankOutput(
+            hypothesis=self._decision,
+            probability=prob,
+            probabilities=tuple(float(m) for m in mu),
+            radius_left_m=est[_RL],
+            radius_right_m=est[_RR],
+            gyro_bias_radps=est[_BG],
+            bump_left_m=2.0 * math.hypot(est[_CL], est[_SL]),
+            bump_right_m=2.0 * math.hypot(est[_CR], est[_SR]),
+            rows_used=self.rows_used,
+            rows_gated=self.rows_gated,
+            moving=self._moving,
+        )
+
+    def _probability(self, h: Hypothesis) -> float:
+        """Probability of a verdict: a wheel's flat and bump pooled (see ``_leading``)."""
+        if h not in self.hypotheses:
+            return 0.0
+        mu = self._mu
+        k = self.hypotheses.index
+        if h in (Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT):
+            return float(mu[k(Hypothesis.FLAT_LEFT)] + mu[k(Hypothesis.BUMP_LEFT)])
+        if h in (Hypothesis.FLAT_RIGHT, Hypothesis.BUMP_RIGHT):
+            return float(mu[k(Hypothesis.FLAT_RIGHT)] + mu[k(Hypothesis.BUMP_RIGHT)])
+        return float(mu[k(h)])
+
+    def _estimate(self) -> list[float]:
+        """The decided hypothesis's filter state (the nominal one while UNAVAILABLE)."""
+        d = self._decision if self._decision in self.hypotheses else Hypothesis.NOMINAL
+        x = self._filters[self.hypotheses.index(d)].x
+        return [float(v) for v in x[:, 0]]
+
+    @property
+    def output(self) -> BankOutput:
+        return self._out

@@ -1,0 +1,138 @@
+"""The diagnosis bank as the controller node runs it: fed from the node's ports every control
+tick, its verdict on the bus as ``FaultDiagnosis``, its geometry for fault compensation.
+
+Kept out of ``controller_node.py`` so that the node has one call per concern: ``tick`` in
+the control tick, ``signals`` in the FaultDiagnosis task, ``geometry`` and ``yaw_rate`` in the
+compensation hook.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from afc_embedded.config import ControllerConfig
+from afc_embedded.control.types import WheelGeometry
+from afc_embedded.errors import ConfigError
+from afc_embedded.estimation.compensation import (
+    CompensationParams,
+    CompensationState,
+    update_compensation,
+)
+from afc_embedded.estimation.diagnosis import BankOutput, BankParams, DiagnosisBank
+from afc_embedded.estimation.hypotheses import Hypothesis
+from afc_embedded.runtime.ports import Port
+
+__all__ = ["DiagnosisTask", "bank_params", "DiagnosisTrace"]
+
+# Blend of the bias-corrected gyro into the odometry heading increment (compensation on).
+GYRO_HEADING_WEIGHT = 0.5
+
+
+def bank_params(cfg: ControllerConfig) -> BankParams:
+    """The bank's parameters: the chair's nominal geometry, then the [diagnosis] overrides."""
+    g = cfg.geometry
+    base = BankParams(
+        wheel_radius_m=g.wheel_radius_m,
+        half_track_m=g.half_track_m,
+        counts_per_rev=g.encoder_counts_per_rev,
+        control_period_s=cfg.rates.control_period_s,
+        max_wheel_speed_radps=cfg.safety.max_wheel_speed_radps,
+    )
+    overrides: Mapping[str, Any] = getattr(cfg, "diagnosis", {}) or {}
+    known = {f.name for f in fields(BankParams)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ConfigError(
+            f"[diagnosis]: unknown key(s) {', '.join(unknown)}; expected {', '.join(sorted(known))}"
+        )
+    try:
+        return replace(base, **dict(overrides))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[diagnosis]: {e}") from None
+
+
+@dataclass
+class DiagnosisTrace:
+    """What the bank said over time (for the report and the plot); one entry per update."""
+
+    t_s: list[float] = field(default_factory=list)
+    probabilities: list[tuple[float, ...]] = field(default_factory=list)
+    decisions: list[str] = field(default_factory=list)
+    radii: list[tuple[float, float]] = field(default_factory=list)
+
+
+class DiagnosisTask:
+    def __init__(self, cfg: ControllerConfig, trace: bool = True) -> None:
+        self.cfg = cfg
+        self.params = bank_params(cfg)
+        self.bank = DiagnosisBank(self.params)
+        self.compensate = bool(getattr(cfg, "fault_compensation", False))
+        self._cp = CompensationParams(cfg.geometry.wheel_radius_m, cfg.geometry.half_track_m)
+        self._comp = CompensationState()
+        self._dt = cfg.rates.control_period_s
+        self._last_rows = -1
+        self._t0_ns: int | None = None
+        self.trace: DiagnosisTrace | None = DiagnosisTrace() if trace else None
+
+    @property
+    def output(self) -> BankOutput:
+        return self.bank.output
+
+    def tick(self, now_ns: int, encoders: Port, gyro: Port) -> None:
+        """Feed this tick's new samples (a port updated at ``now_ns``) to the bank."""
+        if self._t0_ns is None:
+            self._t0_ns = now_ns
+        counts = None
+        if encoders.rx_ns == now_ns and encoders.values:
+            counts = (int(encoders.values["LeftCount"]), int(encoders.values["RightCount"]))
+        rate = None
+        if gyro.rx_ns == now_ns and gyro.values:
+            rate = float(gyro.values["YawRate"])
+        out = self.bank.step(counts, rate)
+        self._comp = update_compensation(self._cp, self._comp, out, self._dt)
+        if self.trace is not None and out.rows_used != self._last_rows:
+            self._last_rows = out.rows_used
+            tr = self.trace
+            tr.t_s.append((now_ns - self._t0_ns) / 1e9)
+            tr.probabilities.append(out.probabilities)
+            tr.decisions.append(out.hypothesis.value)
+            tr.radii.append(self.radii())
+
+    def radii(self) -> tuple[float, float]:
+        """Estimated true radii (left, right), m: the bank's, on the learnt track scale."""
+        o = self.bank.output
+        return o.radius_left_m * self._comp.scale, o.radius_right_m * self._comp.scale
+
+    def geometry(self) -> WheelGeometry | None:
+        """The geometry for odometry and eq. 18: None (nominal) unless compensating."""
+        return self._comp.geometry if self.compensate else None
+
+    def yaw_rate(self, gyro: Port) -> float | None:
+        """The bias-corrected gyro rate for the heading blend, None unless compensating."""
+        if not self.compensate or not gyro.values:
+            return None
+        if self.bank.output.hypothesis is Hypothesis.UNAVAILABLE:
+            return None
+        return float(gyro.values["YawRate"]) - self.bank.output.gyro_bias_radps
+
+    def signals(self) -> dict[str, float | int | str]:
+        """``FaultDiagnosis`` signal values (DBC labels resolved by the codec caller)."""
+        o = self.bank.output
+        rl, rr = self.radii()
+        return {
+            "Hypothesis": o.hypothesis.dbc_label,
+            "Probability": _unit(o.probability),
+            "RadiusLeft": _radius(rl),
+            "RadiusRight": _radius(rr),
+        }
+
+
+def _unit(x: float) -> float:
+    return max(0.0, min(1.0, x)) if math.isfinite(x) else 0.0
+
+
+def _radius(r: float) -> float:
+    return max(0.0, min(0.65, r)) if math.isfinite(r) else 0.0
