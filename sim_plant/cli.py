@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         codec = WheelchairCodec.from_dbc(args.dbc)
         scenario = load_scenario(args.scenario)
         params = model.ChairParams(substep_s=args.substep) if args.substep else model.ChairParams()
+        params = scenario.chair_params(params)  # the scenario's true geometry ([chair])
         faults = scenario.fault_set(params)
         start = parse_start(args.start)
         kw = bus_kwargs(args)

@@ -373,21 +373,32 @@ class FaultSet:
     params: ChairParams
     faults: tuple[FaultSpec, ...] = ()
     seed: int = 0
+    # The wheels' true rolling radii (left, right) before any fault; None: both nominal.
+    radii: tuple[float, float] | None = None
     _plan: FrameFaultPlan = field(init=False, repr=False, compare=False)
     _nominal: WheelEffects = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        r0 = self.params.wheel_radius_m
+        base = self.radii if self.radii is not None else (r0, r0)
+        for name, r in zip(("radii[0]", "radii[1]"), base, strict=True):
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 < r < 2.0:
+                raise ValueError(f"{name}: expected a wheel radius 0 < r < 2 m, got {r!r}")
         for i, f in enumerate(self.faults):
             if not isinstance(f, FaultSpec):
                 raise ValueError(f"fault[{i}]: expected a FaultSpec, got {f!r}")
-            if f.type is FaultType.FLAT and f.amplitude >= self.params.wheel_radius_m:
+            if f.type is FaultType.FLAT and f.amplitude >= min(base):
                 raise ValueError(
                     f"fault[{i}].amplitude: flat-tyre loss {f.amplitude} m must be below the "
-                    f"nominal radius {self.params.wheel_radius_m} m"
+                    f"wheel radius {min(base)} m"
                 )
         object.__setattr__(self, "_plan", FrameFaultPlan(self.faults, self.seed))
-        r0 = self.params.wheel_radius_m
-        object.__setattr__(self, "_nominal", WheelEffects(r0, r0))
+        object.__setattr__(self, "_nominal", WheelEffects(float(base[0]), float(base[1])))
+
+    @property
+    def base_radii(self) -> tuple[float, float]:
+        """Each wheel's true rolling radius before any fault (left, right)."""
+        return self._nominal.radius_left_m, self._nominal.radius_right_m
 
     def with_fault(self, spec: FaultSpec) -> FaultSet:
         return replace(self, faults=(*self.faults, spec))
@@ -398,8 +409,8 @@ class FaultSet:
     # -- physical -----------------------------------------------------------------------
     def effects(self, t_s: float, state: PlantState) -> WheelEffects:
         """Wheel effects at (t_s, state); pass ``fault_set.effects`` to ``model.step``."""
-        r0 = self.params.wheel_radius_m
-        rl = rr = r0
+        rl0, rr0 = self._nominal.radius_left_m, self._nominal.radius_right_m
+        rl, rr = rl0, rr0
         keep_l = keep_r = 1.0  # products of (1 - s)
         bl = br = False
         for f in self.faults:
@@ -428,7 +439,7 @@ class FaultSet:
             else:  # BLOCKED
                 bl = bl or left
                 br = br or right
-        if rl == r0 and rr == r0 and keep_l == 1.0 and keep_r == 1.0 and not (bl or br):
+        if rl == rl0 and rr == rr0 and keep_l == 1.0 and keep_r == 1.0 and not (bl or br):
             return self._nominal  # same object: step() then skips the mass-matrix update
         return WheelEffects(rl, rr, 1.0 - keep_l, 1.0 - keep_r, bl, br)
 

@@ -26,6 +26,7 @@ from afc_embedded.runtime.scorer import TruthScorer
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
+from sim_plant.diagnosis_score import diagnosis_report
 from sim_plant.node import PlantNode
 from sim_plant.scenario import load_scenario
 
@@ -69,11 +70,12 @@ class ClosedLoop:
             can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for _ in range(4)
         ]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
+        chair = scenario.chair_params(opts.plant_params)  # the scenario's true geometry
         self.plant = PlantNode(
             self.buses[0],
             codecs[0],
-            opts.plant_params,
-            scenario.fault_set(opts.plant_params),
+            chair,
+            scenario.fault_set(chair),
             seed=seed,
             initial_pose=self.trajectory.start_pose,
         )
@@ -153,6 +155,7 @@ class ClosedLoop:
             "control_exec_mean_ms": stats.exec_mean_s * 1e3,
             "control_exec_max_ms": stats.exec_max_ns / 1e6,
             "plant_command_timeouts": self.plant.counters.command_timeouts,
+            "diagnosis": diagnosis_report(c, self.plant, duration_s),
         }
 
     def close(self) -> None:

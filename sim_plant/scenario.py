@@ -15,6 +15,11 @@ Format (every key but ``type`` optional; unknown keys are errors, so typos do no
     tau_s = 5.0                 # flat only: decay time constant
     message = "WheelEncoders"   # frame faults only: one message (default: all)
     bits = 1                    # frame_corrupt only: bits flipped per frame
+    [chair]                     # optional: the real chair's geometry (default: nominal)
+    radius_left_m = 0.297       # each wheel's true rolling radius before any fault
+    radius_right_m = 0.3015
+    half_track_m = 0.309        # half the distance between the wheels' contact points
+    encoder_scale = 1.0         # true counts per turn / nominal counts per turn
 
 Built-ins live in ``sim_plant/scenarios/`` inside the package and are read with
 ``importlib.resources``, so they are found after a non-editable install too.
@@ -25,7 +30,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -49,7 +54,8 @@ __all__ = ["DEFAULT_SCENARIO", "Scenario", "ScenarioError", "builtin_names", "lo
 
 DEFAULT_SCENARIO = "fault-free"
 
-_TOP_KEYS = frozenset({"description", "seed", "fault"})
+_TOP_KEYS = frozenset({"description", "seed", "fault", "chair"})
+_CHAIR_KEYS = ("radius_left_m", "radius_right_m", "half_track_m", "encoder_scale")
 _FLOAT_KEYS = ("amplitude", "onset_s", "duration_s", "probability", "period_s", "tau_s")
 _FAULT_KEYS = frozenset({"type", "wheel", "message", "bits", *_FLOAT_KEYS})
 
@@ -65,12 +71,36 @@ class Scenario:
     seed: int = 0
     description: str = ""
     source: str = ""
+    # The real chair's geometry ([chair] table): keys of _CHAIR_KEYS, absent = nominal.
+    chair: Mapping[str, float] = field(default_factory=dict)
+
+    def chair_params(self, params: ChairParams | None = None) -> ChairParams:
+        """The chair the plant simulates: ``params`` with this scenario's track and encoder
+        scale (the radii go into ``fault_set``)."""
+        p = params if params is not None else ChairParams()
+        changes: dict[str, Any] = {}
+        if "half_track_m" in self.chair:
+            changes["half_track_m"] = self.chair["half_track_m"]
+        if "encoder_scale" in self.chair:
+            changes["encoder_counts_per_rev"] = round(
+                p.encoder_counts_per_rev * self.chair["encoder_scale"]
+            )
+        try:
+            return replace(p, **changes) if changes else p
+        except ValueError as exc:
+            raise ScenarioError(f"{self.source or self.name}: [chair]: {exc}") from None
+
+    def true_radii(self, params: ChairParams | None = None) -> tuple[float, float]:
+        """Each wheel's rolling radius before any fault (the nominal one where not given)."""
+        r0 = (params if params is not None else ChairParams()).wheel_radius_m
+        return (self.chair.get("radius_left_m", r0), self.chair.get("radius_right_m", r0))
 
     def fault_set(self, params: ChairParams | None = None) -> FaultSet:
         """The faults bound to a chair (nominal chair by default)."""
         p = params if params is not None else ChairParams()
+        radii = self.true_radii(p) if self.chair else None
         try:
-            return FaultSet(p, self.faults, self.seed)
+            return FaultSet(p, self.faults, self.seed, radii)
         except ValueError as exc:
             raise ScenarioError(f"{self.source or self.name}: {exc}") from None
 
@@ -131,7 +161,30 @@ def parse_scenario(text: str, *, name: str, source: str) -> Scenario:
     if not isinstance(raw, list):
         raise ScenarioError(f"{source}: fault: expected an array of tables ([[fault]])")
     faults = tuple(_parse_fault(source, i, f) for i, f in enumerate(raw))
-    return Scenario(name=name, faults=faults, seed=seed, description=description, source=source)
+    chair = _parse_chair(source, doc.get("chair", {}))
+    return Scenario(
+        name=name, faults=faults, seed=seed, description=description, source=source, chair=chair
+    )
+
+
+def _parse_chair(source: str, raw: Any) -> dict[str, float]:
+    where = f"{source}: [chair]"
+    if not isinstance(raw, Mapping):
+        raise ScenarioError(f"{where}: expected a table")
+    unknown = sorted(set(raw) - set(_CHAIR_KEYS))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}: expected {list(_CHAIR_KEYS)}")
+    out: dict[str, float] = {}
+    for key, value in raw.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}.{key}: expected a number, got {value!r}")
+        lo, hi = (0.5, 2.0) if key == "encoder_scale" else (0.01, 2.0)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise ScenarioError(
+                f"{where}.{key}: expected a finite number in [{lo}, {hi}], got {value!r}"
+            )
+        out[key] = float(value)
+    return out
 
 
 def _parse_fault(source: str, index: int, raw: Any) -> FaultSpec:

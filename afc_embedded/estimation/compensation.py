@@ -25,7 +25,7 @@ class CompensationParams:
     wheel_radius_m: float = 0.30
     half_track_m: float = 0.30
     # Time constant of the track-scale estimate while NOMINAL (it must not follow noise).
-    scale_tau_s: float = 5.0
+    scale_tau_s: float = 10.0
     # Bounds on the learnt scale: outside them the geometry is not believed (stays nominal).
     max_scale_error: float = 0.10
 
@@ -41,8 +41,8 @@ def update_compensation(
 ) -> CompensationState:
     """Advance the track-scale estimate by ``dt_s`` and return the geometry to use."""
     rl, rr = out.radius_left_m, out.radius_right_m
-    if not (math.isfinite(rl) and math.isfinite(rr) and rl > 0.0 and rr > 0.0):
-        return s
+    if not out.settled or not (math.isfinite(rl) and math.isfinite(rr) and rl > 0.0 and rr > 0.0):
+        return s  # nominal geometry until the bank has settled
     scale = s.scale
     if out.hypothesis is Hypothesis.NOMINAL and out.moving:
         target = p.wheel_radius_m / (0.5 * (rl + rr))

@@ -33,12 +33,11 @@ from filterpy.kalman import KalmanFilter
 from afc_embedded.estimation.hypotheses import FILTERED, Hypothesis
 from afc_embedded.estimation.odometry import wrapped_delta
 
-__all__ = ["BankParams", "BankOutput", "DiagnosisBank", "STATE_NAMES"]
+__all__ = ["STATE_NAMES", "BankOutput", "BankParams", "DiagnosisBank"]
 
 STATE_NAMES = ("r_left", "r_right", "c_left", "s_left", "c_right", "s_right", "gyro_bias")
 _RL, _RR, _CL, _SL, _CR, _SR, _BG = range(7)
 _LOG_2PI = math.log(2.0 * math.pi)
-_LEFT = frozenset({Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT})
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,9 +75,12 @@ class BankParams:
     # ``decide_probability`` for ``dwell_s``; until then the previous decision stands.
     decide_probability: float = 0.9
     dwell_s: float = 0.5
-    # A wheel's fault is a bump (not a flat) when the bump filter sees a shaft harmonic of
-    # at least this peak-to-peak radius change, m.
+    # The verdict, against the calibration: a shaft harmonic of at least this peak-to-peak
+    # radius change is a bump, a radius this much below calibration a flat, a gyro zero
+    # moved this much a gyro bias.
     bump_min_m: float = 0.005
+    flat_min_m: float = 0.005
+    bias_min_radps: float = 0.01
     # Seconds of driving before any decision: the calibration of the radii settles first.
     settle_s: float = 3.0
     # Rows only count while the chair moves: at rest they tell nothing about the radii.
@@ -87,6 +89,9 @@ class BankParams:
     unavailable_after_s: float = 0.2
     # Wheel speeds above this are a lying encoder (the node's plausibility limit).
     max_wheel_speed_radps: float = 8.0
+    # Fault compensation: the share of the bias-corrected gyro in the odometry's heading
+    # increment (the rest from the encoders with the estimated geometry), 0 < w <= 1.
+    gyro_heading_weight: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -98,6 +103,11 @@ class BankParams:
         if not isinstance(self.rows_per_update, int) or not 1 <= self.rows_per_update <= 50:
             raise ValueError(
                 f"diagnosis.rows_per_update: expected an integer 1..50, got {self.rows_per_update!r}"
+            )
+        if not self.gyro_heading_weight <= 1.0:
+            raise ValueError(
+                "diagnosis.gyro_heading_weight: expected 0 < w <= 1, "
+                f"got {self.gyro_heading_weight!r}"
             )
         if not 0.5 < self.decide_probability < 1.0:
             raise ValueError(
@@ -123,6 +133,8 @@ class BankOutput:
     rows_used: int = 0
     rows_gated: int = 0
     moving: bool = False
+    # False until the bank has driven ``settle_s``: its radii are not yet worth using.
+    settled: bool = False
 
 
 @dataclass
@@ -163,6 +175,10 @@ class DiagnosisBank:
         self.rows_gated = 0
         self._moving = False
         self._moving_s = 0.0
+        self._p0_mask = [np.diag(kf.P) > 0.0 for kf in self._filters]
+        self._calibration = self._filters[0].x[:, 0].copy()
+        self._adopted_probability = 0.0
+        self.adoptions = 0
         self._out = self._output()
 
     # ------------------------------------------------------------------ construction
@@ -272,9 +288,13 @@ class DiagnosisBank:
         self._rows_h.clear()
         self._rows_z.clear()
         if not self._moving:
-            # At rest only the bias is seen, equally by every filter: no evidence to weigh.
+            # At rest the gyro reads its own bias, and every filter sees it alike: each
+            # learns it (that is what separates a bias from a radius difference when the
+            # chair drives straight), but no hypothesis gains or loses probability.
+            r = np.eye(len(z_all)) * p.gyro_noise_radps**2
             for kf in self._filters:
                 kf.predict()
+                kf.update(z_all, R=r, H=h_all)
             self._out = self._output()
             return
         # Gate: a row no filter can explain (a spike, a stuck encoder, a gyro jump) is a
@@ -320,69 +340,106 @@ class DiagnosisBank:
         self._out = self._output()
 
     def _decide(self, dt_s: float) -> None:
+        """Adopt a change when one hypothesis leads for ``dwell_s``, then judge the state.
+
+        The filters detect what is changing NOW (a flat tyre losing air, a bias stepping). A
+        change is adopted when one filter's probability stays above ``decide_probability``
+        for ``dwell_s``: every filter restarts from that filter's state (the new normal),
+        so that the tight nominal filter explains the data again and nothing flaps. The
+        verdict is what the adopted state says against the calibration learnt while settling:
+        a harmonic on a wheel is a bump, a lost radius a flat, a moved gyro zero a bias.
+        """
         p = self.p
         if self._gated_run * p.control_period_s >= p.unavailable_after_s:
             self._decision = Hypothesis.UNAVAILABLE
-            self._candidate, self._candidate_s = Hypothesis.UNAVAILABLE, 0.0
+            self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
             return
-        top, prob = self._leading()
         if self._moving_s < p.settle_s:
+            self._calibration = self._filters[0].x[:, 0].copy()
             return
-        if prob < p.decide_probability or top is self._decision:
-            self._candidate, self._candidate_s = self._decision, 0.0
-            if self._decision is Hypothesis.UNAVAILABLE and self._gated_run == 0:
-                self._decision = Hypothesis.NOMINAL
-            return
-        if top is self._candidate:
-            self._candidate_s += dt_s
+        i = int(np.argmax(self._mu))
+        top, prob = self.hypotheses[i], float(self._mu[i])
+        if top is Hypothesis.NOMINAL or prob < p.decide_probability:
+            self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
         else:
-            self._candidate, self._candidate_s = top, dt_s
-        if self._candidate_s >= p.dwell_s - 1e-9:
-            self._decision = top
-
-    def _leading(self) -> tuple[Hypothesis, float]:
-        """The leading hypothesis and its probability, a wheel's flat and bump pooled.
-
-        A flat tyre and a bump both change one wheel's radius; once a flat has settled the
-        bump filter explains it as well as the flat filter does (it only adds a harmonic
-        it finds to be zero). So the bank first asks WHICH wheel (the pooled probability),
-        then WHAT: a bump if the bump filter leads and sees a shaft harmonic.
-        """
-        mu = self._mu
-        i = {h: k for k, h in enumerate(self.hypotheses)}
-        groups = (
-            (Hypothesis.NOMINAL, float(mu[i[Hypothesis.NOMINAL]])),
-            (Hypothesis.GYRO_BIAS, float(mu[i[Hypothesis.GYRO_BIAS]])),
-            (self._wheel(Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT, _CL, _SL), 0.0),
-            (self._wheel(Hypothesis.FLAT_RIGHT, Hypothesis.BUMP_RIGHT, _CR, _SR), 0.0),
-        )
-        best, best_p = Hypothesis.NOMINAL, -1.0
-        for h, pr in groups:
-            if h in (Hypothesis.NOMINAL, Hypothesis.GYRO_BIAS):
-                q = pr
+            if top is self._candidate:
+                self._candidate_s += dt_s
             else:
-                flat = Hypothesis.FLAT_LEFT if h in _LEFT else Hypothesis.FLAT_RIGHT
-                bump = Hypothesis.BUMP_LEFT if h in _LEFT else Hypothesis.BUMP_RIGHT
-                q = float(mu[i[flat]] + mu[i[bump]])
-            if q > best_p:
-                best, best_p = h, q
-        return best, best_p
+                self._candidate, self._candidate_s = top, dt_s
+            if self._candidate_s >= p.dwell_s - 1e-9:
+                self._adopt(i, prob)
+                self._decision = top if self._holds(top) else self._verdict()
+                return
+        if not self._holds(self._decision):
+            self._decision = self._verdict()
 
-    def _wheel(self, flat: Hypothesis, bump: Hypothesis, ci: int, si: int) -> Hypothesis:
-        mu = self._mu
-        kb = self.hypotheses.index(bump)
-        kf = self.hypotheses.index(flat)
-        x = self._filters[kb].x
-        amp = 2.0 * math.hypot(float(x[ci, 0]), float(x[si, 0]))
-        return bump if mu[kb] >= mu[kf] and amp >= self.p.bump_min_m else flat
+    def _adopt(self, i: int, prob: float) -> None:
+        src = self._filters[i]
+        for j, kf in enumerate(self._filters):
+            if j == i:
+                continue
+            kf.x = src.x.copy()
+            # Keep each filter's own structure: a pinned parameter stays pinned (P = 0).
+            keep = np.diag(self._p0_mask[j]).astype(float)
+            kf.P = keep @ src.P @ keep
+        self._mu = np.full(self._n, (1.0 - 0.5) / (self._n - 1))
+        self._mu[0] = 0.5
+        self._log_mu = np.log(self._mu)
+        self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
+        self._adopted_probability = prob
+        self.adoptions += 1
+
+    def _deviations(self) -> dict[Hypothesis, float]:
+        """How far the adopted state is from calibration, per hypothesis, as a fraction of
+        that hypothesis's threshold (>= 1: the hypothesis holds)."""
+        p = self.p
+        x = self._filters[0].x[:, 0]
+        cal = self._calibration
+        return {
+            Hypothesis.BUMP_LEFT: 2.0 * math.hypot(float(x[_CL]), float(x[_SL])) / p.bump_min_m,
+            Hypothesis.BUMP_RIGHT: 2.0 * math.hypot(float(x[_CR]), float(x[_SR])) / p.bump_min_m,
+            Hypothesis.FLAT_LEFT: float(cal[_RL] - x[_RL]) / p.flat_min_m,
+            Hypothesis.FLAT_RIGHT: float(cal[_RR] - x[_RR]) / p.flat_min_m,
+            Hypothesis.GYRO_BIAS: abs(float(x[_BG] - cal[_BG])) / p.bias_min_radps,
+        }
+
+    def _holds(self, h: Hypothesis) -> bool:
+        if h is Hypothesis.NOMINAL:
+            return max(self._deviations().values()) < 1.0
+        if h is Hypothesis.UNAVAILABLE:
+            return False
+        return self._deviations()[h] >= 1.0
+
+    def _verdict(self) -> Hypothesis:
+        """Without a fresh adoption: a bump before a flat before a bias, else nominal."""
+        dev = self._deviations()
+        for pair in (
+            (Hypothesis.BUMP_LEFT, Hypothesis.BUMP_RIGHT),
+            (Hypothesis.FLAT_LEFT, Hypothesis.FLAT_RIGHT),
+        ):
+            a, b = pair
+            if max(dev[a], dev[b]) >= 1.0:
+                return a if dev[a] >= dev[b] else b
+        if dev[Hypothesis.GYRO_BIAS] >= 1.0:
+            return Hypothesis.GYRO_BIAS
+        return Hypothesis.NOMINAL
 
     # ------------------------------------------------------------------ outputs
     def _output(self) -> BankOutput:
         mu = self._mu
-        est = self._estimate()
-        prob = self._probability(self._decision)
+        # The estimate: the leading filter while it leads clearly, else the (adopted) nominal.
+        i = int(np.argmax(mu))
+        src = self._filters[i] if mu[i] >= 0.5 else self._filters[0]
+        est = [float(v) for v in src.x[:, 0]]
+        d = self._decision
+        if d is Hypothesis.NOMINAL:
+            prob = float(mu[0])
+        elif d is Hypothesis.UNAVAILABLE:
+            prob = 0.0
+        else:
+            prob = self._adopted_probability
         return BankOutput(
-            hypothesis=self._decision,
+            hypothesis=d,
             probability=prob,
             probabilities=tuple(float(m) for m in mu),
             radius_left_m=est[_RL],
@@ -393,25 +450,8 @@ class DiagnosisBank:
             rows_used=self.rows_used,
             rows_gated=self.rows_gated,
             moving=self._moving,
+            settled=self._moving_s >= self.p.settle_s,
         )
-
-    def _probability(self, h: Hypothesis) -> float:
-        """Probability of a verdict: a wheel's flat and bump pooled (see ``_leading``)."""
-        if h not in self.hypotheses:
-            return 0.0
-        mu = self._mu
-        k = self.hypotheses.index
-        if h in (Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT):
-            return float(mu[k(Hypothesis.FLAT_LEFT)] + mu[k(Hypothesis.BUMP_LEFT)])
-        if h in (Hypothesis.FLAT_RIGHT, Hypothesis.BUMP_RIGHT):
-            return float(mu[k(Hypothesis.FLAT_RIGHT)] + mu[k(Hypothesis.BUMP_RIGHT)])
-        return float(mu[k(h)])
-
-    def _estimate(self) -> list[float]:
-        """The decided hypothesis's filter state (the nominal one while UNAVAILABLE)."""
-        d = self._decision if self._decision in self.hypotheses else Hypothesis.NOMINAL
-        x = self._filters[self.hypotheses.index(d)].x
-        return [float(v) for v in x[:, 0]]
 
     @property
     def output(self) -> BankOutput:

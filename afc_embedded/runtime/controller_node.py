@@ -29,7 +29,7 @@ from afc_embedded.estimation.odometry import (
 from afc_embedded.planning import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import Clock
-from afc_embedded.runtime.diagnosis_task import GYRO_HEADING_WEIGHT, DiagnosisTask
+from afc_embedded.runtime.diagnosis_task import DiagnosisTask
 from afc_embedded.runtime.lifecycle import (
     Lifecycle,
     LifecycleInputs,
@@ -213,7 +213,7 @@ class ControllerNode:
             max(steps, 1) * self._enc_cycle_s,
             self.diagnosis.geometry(),  # fault compensation (None: nominal geometry)
             self.diagnosis.yaw_rate(self.gyro),
-            GYRO_HEADING_WEIGHT,
+            self.diagnosis.gyro_weight,
         )
         limit = self.cfg.safety.max_wheel_speed_radps
         if max(abs(self.odometry.wheel_left_radps), abs(self.odometry.wheel_right_radps)) > limit:

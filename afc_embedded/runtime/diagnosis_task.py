@@ -25,10 +25,8 @@ from afc_embedded.estimation.diagnosis import BankOutput, BankParams, DiagnosisB
 from afc_embedded.estimation.hypotheses import Hypothesis
 from afc_embedded.runtime.ports import Port
 
-__all__ = ["DiagnosisTask", "bank_params", "DiagnosisTrace"]
+__all__ = ["DiagnosisTask", "DiagnosisTrace", "bank_params"]
 
-# Blend of the bias-corrected gyro into the odometry heading increment (compensation on).
-GYRO_HEADING_WEIGHT = 0.5
 
 
 def bank_params(cfg: ControllerConfig) -> BankParams:
@@ -109,6 +107,11 @@ class DiagnosisTask:
     def geometry(self) -> WheelGeometry | None:
         """The geometry for odometry and eq. 18: None (nominal) unless compensating."""
         return self._comp.geometry if self.compensate else None
+
+    @property
+    def gyro_weight(self) -> float:
+        """Share of the gyro in the heading increment (compensation on; docs/diagnosis.md)."""
+        return self.params.gyro_heading_weight if self.compensate else 0.0
 
     def yaw_rate(self, gyro: Port) -> float | None:
         """The bias-corrected gyro rate for the heading blend, None unless compensating."""
