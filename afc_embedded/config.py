@@ -68,7 +68,7 @@ class ControllerConfig:
     inner_pid: Mapping[str, float] = field(default_factory=dict)
     # Feed the diagnosis bank's radii and track into odometry and eq. 18, and blend the
     # gyro into the heading (docs/diagnosis.md). [diagnosis]: overrides of the bank's params.
-    fault_compensation: bool = False
+    fault_compensation: bool = True
     diagnosis: Mapping[str, float] = field(default_factory=dict)
 
     def validate(self, where: str = "config") -> ControllerConfig:

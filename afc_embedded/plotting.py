@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")  # headless: CI and servers have no display
 import matplotlib.pyplot as plt
 
+from afc_embedded.plotting_diagnosis import DiagnosisPanel
+
 
 def plot_run(
     path: str | Path,
@@ -19,10 +21,12 @@ def plot_run(
     errors: Sequence[tuple[float, float, float]],
     title: str,
     summary: str = "",
+    diagnosis: DiagnosisPanel | None = None,
 ) -> Path:
     out = Path(path)
-    fig = plt.figure(figsize=(12, 6.5), constrained_layout=True)
-    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1))
+    rows = 3 if diagnosis is None else 4
+    fig = plt.figure(figsize=(12, 6.5 if diagnosis is None else 8.5), constrained_layout=True)
+    gs = fig.add_gridspec(rows, 2, width_ratios=(1.25, 1))
     ax = fig.add_subplot(gs[:, 0])
     ax.plot([p[0] for p in ref], [p[1] for p in ref], "k--", lw=1.2, label="reference")
     ax.plot(
@@ -50,8 +54,33 @@ def plot_run(
         a.grid(True, alpha=0.3)
         if i == 2:
             a.set_xlabel("reference time [s]")
+    if diagnosis is not None:
+        _diagnosis_axes(fig.add_subplot(gs[3, 1]), diagnosis)
     if summary:
         fig.text(0.01, 0.005, summary, fontsize=8, family="monospace")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _diagnosis_axes(a: plt.Axes, d: DiagnosisPanel) -> None:
+    """The bank's probability per hypothesis over time; fault onsets as dashed lines."""
+    for i, name in enumerate(d.names):
+        a.plot(d.t_s, [p[i] for p in d.probabilities], lw=1.0, label=name)
+    for t, label in d.onsets:
+        a.axvline(t, color="k", ls="--", lw=0.8)
+        a.text(t, 1.02, f" {label} onset", fontsize=7, va="bottom")
+    changes = [
+        (t, dec)
+        for k, (t, dec) in enumerate(zip(d.t_s, d.decisions, strict=True))
+        if k == 0 or dec != d.decisions[k - 1]
+    ]
+    for t, dec in changes[1:]:
+        a.axvline(t, color="C7", lw=0.6)
+        a.text(t, 0.5, f" {dec}", fontsize=7, rotation=90, color="C7", va="center")
+    a.set_ylim(-0.02, 1.12)
+    a.set_ylabel("probability")
+    a.set_xlabel("run time [s] (grey: the bank's decisions)")
+    a.set_title("fault diagnosis: hypothesis probabilities", fontsize=9)
+    a.grid(True, alpha=0.3)
+    a.legend(loc="center left", fontsize=6, ncol=2)

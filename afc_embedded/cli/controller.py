@@ -88,6 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="outer-loop rate in Hz; the control rate must be a multiple (default 20)",
     )
     g.add_argument(
+        "--fault-compensation",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="use the diagnosis bank's wheel radii and track in odometry and eq. 18, and the "
+        "gyro for the heading (default: on; --no-fault-compensation: the paper's Table 1 "
+        "conditions; see docs/diagnosis.md)",
+    )
+    g.add_argument(
         "--config", metavar="TOML", help="TOML configuration file (every key: examples/chair.toml)"
     )
     g.add_argument("--dbc", metavar="FILE", help="DBC contract (default: the packaged one)")
@@ -124,6 +132,8 @@ def config_from_args(args: argparse.Namespace) -> ControllerConfig:
         changes["trajectory"] = args.trajectory
     if args.scale:
         changes["trajectory_scale"] = args.scale
+    if args.fault_compensation is not None:
+        changes["fault_compensation"] = args.fault_compensation
     if args.rate or args.outer_rate:
         rates = cfg.rates
         rates = RateConfig(

@@ -22,6 +22,7 @@ from afc_embedded import __version__
 from afc_embedded.cli.common import OneLineParser, fail, positive_float, setup_logging
 from afc_embedded.config import CONTROLLERS, ControllerConfig, load_config
 from afc_embedded.errors import AfcError
+from afc_embedded.plotting_diagnosis import DiagnosisPanel
 
 PROG = "afc-demo"
 
@@ -66,6 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and bus faults")
     p.add_argument("--config", metavar="TOML", help="controller configuration file")
     p.add_argument(
+        "--fault-compensation",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="feed the diagnosis bank's radii and track into odometry and eq. 18 and the gyro "
+        "into the heading (default: on, or the config's fault_compensation); "
+        "--no-fault-compensation gives the paper's Table 1 conditions",
+    )
+    p.add_argument(
         "--realtime",
         action="store_true",
         help="pace the loop by the wall clock instead of lock-step",
@@ -105,7 +114,20 @@ def format_report(r: dict[str, Any]) -> str:
         f"{r['control_exec_mean_ms']:.3f} ms / max {r['control_exec_max_ms']:.3f} ms; "
         f"final state {r['final_state']} ({r['stop_reason']})",
     ]
+    if "diagnosis" in r:
+        lines.append(format_diagnosis(r["diagnosis"]))
     return "\n".join(lines)
+
+
+def format_diagnosis(d: dict[str, Any]) -> str:
+    delay = "-" if d["delay_s"] is None else f"{d['delay_s']:.2f} s"
+    err = d["radius_error_m"]
+    comp = "on" if d.get("compensation") else "off"
+    return (
+        f"  diagnosis: {d['hypothesis']} (onset to stable decision {delay}, false decisions "
+        f"{d['false_decisions']}); radius error L {err['left'] * 1e3:+.1f} mm "
+        f"R {err['right'] * 1e3:+.1f} mm; fault compensation {comp}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,6 +144,11 @@ def main(argv: list[str] | None = None) -> int:
             trajectory="waypoints" if args.waypoints else args.trajectory,
             waypoints_file=args.waypoints,
             trajectory_scale=args.scale,
+            fault_compensation=(
+                cfg.fault_compensation
+                if args.fault_compensation is None
+                else args.fault_compensation
+            ),
         ).validate("command line")
         loop = ClosedLoop(
             LoopOptions(
@@ -183,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{report['controller']} / {report['trajectory']} / {report['scenario']}",
             f"position RMSE {report['rmse_position_m']:.4f} m, heading RMSE "
             f"{report['rmse_heading_rad']:.4f} rad",
+            diagnosis=diagnosis_panel(loop, report),
         )
         print(f"  plot: {out}")
     loop.close()
@@ -190,6 +218,17 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         logging.getLogger("afc").error("no tracking samples were scored")
     return 1 if bad else 0
+
+
+def diagnosis_panel(loop: Any, report: dict[str, Any]) -> DiagnosisPanel | None:
+    """The bank's probabilities over time for the plot, with the faults' onsets marked."""
+    tr = loop.controller.diagnosis.trace
+    if tr is None or not tr.t_s:
+        return None
+    names = [h.value for h in loop.controller.diagnosis.bank.hypotheses]
+    d = report.get("diagnosis", {})
+    onsets = list(zip(d.get("onsets_s", []), d.get("expected", []), strict=False))
+    return DiagnosisPanel(tr.t_s, tr.probabilities, names, tr.decisions, onsets)
 
 
 if __name__ == "__main__":  # pragma: no cover
