@@ -51,7 +51,7 @@ class BankParams:
     # Motor-shaft turns per wheel turn (the gearbox): the harmonic of an eccentric shaft.
     shaft_turns_per_wheel_turn: float = 32.0
     control_period_s: float = 0.010
-    rows_per_update: int = 5
+    rows_per_update: int = 10
     # Measurement noise per row: gyro white noise and the quantisation of the encoder speed.
     gyro_noise_radps: float = 0.002
     speed_noise_radps: float = 0.006
@@ -162,6 +162,10 @@ class DiagnosisBank:
         # Rows are "from", columns "to": mu_prior[j] = sum_i mu[i] M[i, j].
         self._log_m = np.log(m)
         self._k_scale = 2.0 * math.pi / p.counts_per_rev
+        # Noise of one row: the gyro's, and both wheel speeds' quantisation seen in yaw.
+        self._var_r = p.gyro_noise_radps**2 + (p.speed_noise_radps * p.wheel_radius_m) ** 2 / (
+            2.0 * p.half_track_m**2
+        )
         self._last_counts: tuple[int, int] | None = None
         self._theta = (0.0, 0.0)
         self._hist = _History()
@@ -293,39 +297,39 @@ class DiagnosisBank:
             # chair drives straight), but no hypothesis gains or loses probability.
             r = np.eye(len(z_all)) * p.gyro_noise_radps**2
             for kf in self._filters:
-                kf.predict()
+                kf.P = kf.P + kf.Q
                 kf.update(z_all, R=r, H=h_all)
             self._out = self._output()
             return
+        # Predict: F = I (the parameters persist), so the prior is P + Q with x unchanged;
+        # done in place, which is filterpy's predict without its two 7x7 products by I.
+        for kf in self._filters:
+            kf.P = kf.P + kf.Q
         # Gate: a row no filter can explain (a spike, a stuck encoder, a gyro jump) is a
         # sensor fault, not a tyre fault; it is dropped before any filter learns from it.
-        keep = np.ones(len(z_all), dtype=bool)
-        var_r = p.gyro_noise_radps**2 + (p.speed_noise_radps * p.wheel_radius_m) ** 2 / (
-            2.0 * p.half_track_m**2
-        )
-        best = np.full(len(z_all), np.inf)
-        for kf in self._filters:
-            nu = z_all - h_all @ kf.x
-            s = np.einsum("ij,jk,ik->i", h_all, kf.P + kf.Q, h_all) + var_r
-            best = np.minimum(best, np.abs(nu[:, 0]) / np.sqrt(s))
+        var_r = self._var_r
+        xs = np.stack([kf.x[:, 0] for kf in self._filters])  # (filters, 7)
+        ps = np.stack([kf.P for kf in self._filters])  # (filters, 7, 7)
+        nu = z_all[:, 0][None, :] - xs @ h_all.T  # (filters, rows)
+        var = np.einsum("ij,fjk,ik->fi", h_all, ps, h_all) + var_r
+        best = np.min(np.abs(nu) / np.sqrt(var), axis=0)
         keep = best <= p.gate_sigma
         n_bad = int(np.count_nonzero(~keep))
         self.rows_gated += n_bad
         self._gated_run = self._gated_run + n_bad if n_bad else 0
         if not keep.any():
-            for kf in self._filters:
-                kf.predict()
+            self._decide(0.0)
             self._out = self._output()
             return
         hk, zk = h_all[keep], z_all[keep]
         r = np.eye(len(zk)) * var_r
-        loglik = np.empty(self._n)
-        for i, kf in enumerate(self._filters):
-            kf.predict()
-            kf.update(zk, R=r, H=hk)
-            y = kf.y
-            _, logdet = np.linalg.slogdet(kf.S)
-            loglik[i] = -0.5 * (float((y.T @ kf.SI @ y)[0, 0]) + logdet + len(zk) * _LOG_2PI)
+        for kf in self._filters:
+            kf.update(zk, R=r, H=hk)  # filterpy: Joseph-form covariance update
+        ys = np.stack([kf.y[:, 0] for kf in self._filters])
+        sis = np.stack([kf.SI for kf in self._filters])
+        _, logdet = np.linalg.slogdet(np.stack([kf.S for kf in self._filters]))
+        quad = np.einsum("fi,fij,fj->f", ys, sis, ys)
+        loglik = -0.5 * (quad + logdet + len(zk) * _LOG_2PI)
         self.rows_used += len(zk)
         self._moving_s += self._window_s
         # Markov switching, then Bayes, in logs: log mu_j += log sum_i mu_i M_ij + loglik_j.
