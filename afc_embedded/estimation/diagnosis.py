@@ -61,11 +61,14 @@ class BankParams:
     bump_sigma0_m: float = 0.01
     # Process noise, as random-walk rates (sigma per sqrt(second)).
     radius_drift_m: float = 1.0e-5  # a healthy tyre: fixed, once calibrated
-    radius_flat_m: float = 8.0e-3  # a tyre losing air: 4 cm over about 5 s
+    radius_flat_m: float = 5.0e-3  # a tyre losing air: 4 cm over about 5 s
     radius_bump_m: float = 2.0e-3  # the bump's mean raise (half its amplitude)
     bump_walk_m: float = 1.0e-3
-    bias_drift_radps: float = 1.0e-4
-    bias_step_radps: float = 0.03
+    bias_drift_radps: float = 2.0e-4
+    # After a gyro jump the bias is learnt anew: its variance grows by this squared.
+    bias_rezero_radps: float = 0.1
+    # A yaw residual that changes by more than this many sigmas from one tick to the next.
+    jump_sigma: float = 6.0
     # Markov switching: probability per second of leaving a hypothesis; probability floor.
     switch_rate_per_s: float = 0.02
     probability_floor: float = 1.0e-4
@@ -80,7 +83,6 @@ class BankParams:
     # moved this much a gyro bias.
     bump_min_m: float = 0.005
     flat_min_m: float = 0.005
-    bias_min_radps: float = 0.01
     # Seconds of driving before any decision: the calibration of the radii settles first.
     settle_s: float = 3.0
     # Rows only count while the chair moves: at rest they tell nothing about the radii.
@@ -179,7 +181,10 @@ class DiagnosisBank:
         self.rows_gated = 0
         self._moving = False
         self._moving_s = 0.0
-        self._p0_mask = [np.diag(kf.P) > 0.0 for kf in self._filters]
+        self._index = {h: k for k, h in enumerate(FILTERED)}
+        self._prev_row: tuple[np.ndarray, float] | None = None
+        self.gyro_jumps = 0
+        self._keep = [np.diag((np.diag(kf.P) > 0.0).astype(float)) for kf in self._filters]
         self._calibration = self._filters[0].x[:, 0].copy()
         self._adopted_probability = 0.0
         self.adoptions = 0
@@ -209,8 +214,6 @@ class DiagnosisBank:
             q[_RR] = p.radius_bump_m**2
             p0[_CR] = p0[_SR] = p.bump_sigma0_m**2
             q[_CR] = q[_SR] = p.bump_walk_m**2
-        elif h is Hypothesis.GYRO_BIAS:
-            q[_BG] = p.bias_step_radps**2
         kf.P = np.diag(p0)
         # Q is a rate: scaled to the update interval (random walk: variance grows with t).
         kf.Q = np.diag(q) * (p.rows_per_update * p.control_period_s)
@@ -305,6 +308,24 @@ class DiagnosisBank:
         # done in place, which is filterpy's predict without its two 7x7 products by I.
         for kf in self._filters:
             kf.P = kf.P + kf.Q
+        # A jump of the yaw residual from one tick to the next is no tyre (a tyre deflates
+        # over seconds): it is the gyro's zero moving. Every filter then learns the bias
+        # anew from this window on, so that no hypothesis gains from it.
+        prev_row = self._prev_row
+        self._prev_row = (h_all[-1], float(z_all[-1, 0]))
+        h_j = h_all if prev_row is None else np.vstack([prev_row[0][None, :], h_all])
+        z_j = z_all[:, 0] if prev_row is None else np.concatenate([[prev_row[1]], z_all[:, 0]])
+        nu0 = z_j - h_j @ self._filters[0].x[:, 0]
+        jumps = np.flatnonzero(
+            np.abs(np.diff(nu0)) > p.jump_sigma * math.sqrt(2.0 * self._var_r)
+        )
+        if len(jumps) and self._moving_s >= p.settle_s:
+            self.gyro_jumps += 1
+            # Rows from the jump on only: those before it belong to the old zero.
+            first = int(jumps[0]) + (0 if prev_row is not None else 1)
+            h_all, z_all = h_all[first:], z_all[first:]
+            for kf in self._filters:
+                kf.P[_BG, _BG] += p.bias_rezero_radps**2
         # Gate: a row no filter can explain (a spike, a stuck encoder, a gyro jump) is a
         # sensor fault, not a tyre fault; it is dropped before any filter learns from it.
         var_r = self._var_r
@@ -325,6 +346,8 @@ class DiagnosisBank:
         r = np.eye(len(zk)) * var_r
         for kf in self._filters:
             kf.update(zk, R=r, H=hk)  # filterpy: Joseph-form covariance update
+        if self._moving_s >= p.settle_s:
+            self._project()
         ys = np.stack([kf.y[:, 0] for kf in self._filters])
         sis = np.stack([kf.SI for kf in self._filters])
         _, logdet = np.linalg.slogdet(np.stack([kf.S for kf in self._filters]))
@@ -340,6 +363,8 @@ class DiagnosisBank:
         mu /= mu.sum()
         self._mu = mu
         self._log_mu = np.log(mu)
+        if mu[0] >= p.decide_probability:
+            self._resync()
         self._decide(self._window_s)
         self._out = self._output()
 
@@ -355,6 +380,8 @@ class DiagnosisBank:
         """
         p = self.p
         if self._gated_run * p.control_period_s >= p.unavailable_after_s:
+            # Encoders and gyro disagree beyond every hypothesis: a lying sensor. No tyre
+            # verdict until the sensors agree again.
             self._decision = Hypothesis.UNAVAILABLE
             self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
             return
@@ -374,18 +401,59 @@ class DiagnosisBank:
                 self._adopt(i, prob)
                 self._decision = top if self._holds(top) else self._verdict()
                 return
-        if not self._holds(self._decision):
+        # Between adoptions the verdict is re-judged only while the nominal filter explains
+        # the data (it leads): during a change it is the one filter that is wrong.
+        if self._mu[0] >= p.decide_probability and not self._holds(self._decision):
             self._decision = self._verdict()
 
-    def _adopt(self, i: int, prob: float) -> None:
+    def _project(self) -> None:
+        """The hypotheses' physics as constraints on the estimate (state projection): a flat
+        tyre only loses radius, a bump only raises it. Without this a flat LEFT tyre is
+        explained, while the chair's turn rate stays put, just as well by a RIGHT radius
+        that grows."""
+        cal = self._calibration
+        for h, i_r in (
+            (Hypothesis.FLAT_LEFT, _RL),
+            (Hypothesis.FLAT_RIGHT, _RR),
+            (Hypothesis.BUMP_LEFT, _RL),
+            (Hypothesis.BUMP_RIGHT, _RR),
+        ):
+            x = self._filters[self._index[h]].x
+            if h in (Hypothesis.FLAT_LEFT, Hypothesis.FLAT_RIGHT):
+                x[i_r, 0] = min(float(x[i_r, 0]), float(cal[i_r]))
+            else:
+                # An eccentric shaft raises the mean radius by half its peak-to-peak swing:
+                # a raise the harmonic does not carry is no bump.
+                c, sn = (_CL, _SL) if i_r == _RL else (_CR, _SR)
+                top = float(cal[i_r]) + math.hypot(float(x[c, 0]), float(x[sn, 0])) + 1e-3
+                x[i_r, 0] = min(max(float(x[i_r, 0]), float(cal[i_r])), top)
+
+    def _copy_from(self, i: int) -> None:
+        """Every other filter restarts from filter ``i``'s state and covariance."""
         src = self._filters[i]
         for j, kf in enumerate(self._filters):
             if j == i:
                 continue
             kf.x = src.x.copy()
             # Keep each filter's own structure: a pinned parameter stays pinned (P = 0).
-            keep = np.diag(self._p0_mask[j]).astype(float)
+            keep = self._keep[j]
             kf.P = keep @ src.P @ keep
+
+    def _resync(self) -> None:
+        """While NOMINAL clearly leads, the fault filters start over from it each update.
+
+        This is the interacting-multiple-model mixing in the limit where one mode holds all
+        the probability. Without it a fault filter drifts along the direction its own freedom
+        leaves unobserved (a flat-right filter's LEFT radius is then pinned by nothing but
+        its prior) and, if it is adopted later, takes everyone with it.
+        """
+        self._copy_from(0)
+        if self._decision is Hypothesis.NOMINAL:
+            # The calibration follows the nominal filter while nothing is wrong.
+            self._calibration = self._filters[0].x[:, 0].copy()
+
+    def _adopt(self, i: int, prob: float) -> None:
+        self._copy_from(i)
         self._mu = np.full(self._n, (1.0 - 0.5) / (self._n - 1))
         self._mu[0] = 0.5
         self._log_mu = np.log(self._mu)
@@ -404,7 +472,6 @@ class DiagnosisBank:
             Hypothesis.BUMP_RIGHT: 2.0 * math.hypot(float(x[_CR]), float(x[_SR])) / p.bump_min_m,
             Hypothesis.FLAT_LEFT: float(cal[_RL] - x[_RL]) / p.flat_min_m,
             Hypothesis.FLAT_RIGHT: float(cal[_RR] - x[_RR]) / p.flat_min_m,
-            Hypothesis.GYRO_BIAS: abs(float(x[_BG] - cal[_BG])) / p.bias_min_radps,
         }
 
     def _holds(self, h: Hypothesis) -> bool:
@@ -415,7 +482,7 @@ class DiagnosisBank:
         return self._deviations()[h] >= 1.0
 
     def _verdict(self) -> Hypothesis:
-        """Without a fresh adoption: a bump before a flat before a bias, else nominal."""
+        """Without a fresh adoption: a bump before a flat, else nominal."""
         dev = self._deviations()
         for pair in (
             (Hypothesis.BUMP_LEFT, Hypothesis.BUMP_RIGHT),
@@ -424,8 +491,6 @@ class DiagnosisBank:
             a, b = pair
             if max(dev[a], dev[b]) >= 1.0:
                 return a if dev[a] >= dev[b] else b
-        if dev[Hypothesis.GYRO_BIAS] >= 1.0:
-            return Hypothesis.GYRO_BIAS
         return Hypothesis.NOMINAL
 
     # ------------------------------------------------------------------ outputs

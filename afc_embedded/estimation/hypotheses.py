@@ -13,7 +13,6 @@ class Hypothesis(str, Enum):
     FLAT_RIGHT = "flat-right"
     BUMP_LEFT = "bump-left"
     BUMP_RIGHT = "bump-right"
-    GYRO_BIAS = "gyro-bias"
     # Encoders and gyro disagree beyond any hypothesis (a lying sensor): no tyre verdict.
     UNAVAILABLE = "unavailable"
 
@@ -38,5 +37,4 @@ FILTERED: tuple[Hypothesis, ...] = (
     Hypothesis.FLAT_RIGHT,
     Hypothesis.BUMP_LEFT,
     Hypothesis.BUMP_RIGHT,
-    Hypothesis.GYRO_BIAS,
 )
