@@ -65,10 +65,17 @@ class BankParams:
     radius_bump_m: float = 2.0e-3  # the bump's mean raise (half its amplitude)
     bump_walk_m: float = 1.0e-3
     bias_drift_radps: float = 2.0e-4
-    # After a gyro jump the bias is learnt anew: its variance grows by this squared.
-    bias_rezero_radps: float = 0.1
-    # A yaw residual that changes by more than this many sigmas from one tick to the next.
+    # A yaw residual that changes by more than ``jump_sigma`` sigmas from one tick to the
+    # next is a step: the bias (every filter) and the wheel filters' own radius are learnt
+    # anew, their variances grown by these squared. A step above ``max_jump_radps`` is
+    # neither (a stuck or jumping sensor): the gate drops what follows.
     jump_sigma: float = 6.0
+    bias_rezero_radps: float = 0.1
+    radius_step_m: float = 0.05
+    max_jump_radps: float = 0.3
+    # After a step the filters contest it this long before the nominal one may impose its
+    # explanation on the others (a bias explains any step at first; a radius needs time).
+    step_contest_s: float = 3.0
     # Markov switching: probability per second of leaving a hypothesis; probability floor.
     switch_rate_per_s: float = 0.02
     probability_floor: float = 1.0e-4
@@ -87,8 +94,10 @@ class BankParams:
     settle_s: float = 3.0
     # Rows only count while the chair moves: at rest they tell nothing about the radii.
     min_wheel_speed_radps: float = 0.2
-    # Seconds of consecutive gated rows after which the verdict is UNAVAILABLE.
+    # Seconds of consecutive gated rows after which the verdict is UNAVAILABLE, and seconds
+    # of agreeing sensors before the bank judges again.
     unavailable_after_s: float = 0.2
+    sensor_recover_s: float = 3.0
     # Wheel speeds above this are a lying encoder (the node's plausibility limit).
     max_wheel_speed_radps: float = 8.0
     # Fault compensation: the share of the bias-corrected gyro in the odometry's heading
@@ -183,7 +192,9 @@ class DiagnosisBank:
         self._moving_s = 0.0
         self._index = {h: k for k, h in enumerate(FILTERED)}
         self._prev_row: tuple[np.ndarray, float] | None = None
-        self.gyro_jumps = 0
+        self.jumps = 0
+        self._since_step_s = math.inf
+        self._hold_s = 0.0
         self._keep = [np.diag((np.diag(kf.P) > 0.0).astype(float)) for kf in self._filters]
         self._calibration = self._filters[0].x[:, 0].copy()
         self._adopted_probability = 0.0
@@ -316,16 +327,18 @@ class DiagnosisBank:
         h_j = h_all if prev_row is None else np.vstack([prev_row[0][None, :], h_all])
         z_j = z_all[:, 0] if prev_row is None else np.concatenate([[prev_row[1]], z_all[:, 0]])
         nu0 = z_j - h_j @ self._filters[0].x[:, 0]
-        jumps = np.flatnonzero(
-            np.abs(np.diff(nu0)) > p.jump_sigma * math.sqrt(2.0 * self._var_r)
-        )
+        step = np.abs(np.diff(nu0))
+        jumps = np.flatnonzero(step > p.jump_sigma * math.sqrt(2.0 * self._var_r))
         if len(jumps) and self._moving_s >= p.settle_s:
-            self.gyro_jumps += 1
-            # Rows from the jump on only: those before it belong to the old zero.
-            first = int(jumps[0]) + (0 if prev_row is not None else 1)
-            h_all, z_all = h_all[first:], z_all[first:]
-            for kf in self._filters:
-                kf.P[_BG, _BG] += p.bias_rezero_radps**2
+            first = int(jumps[0])
+            if step[first] <= p.max_jump_radps:
+                # Rows from the jump on only: those before it belong to the old state.
+                self.jumps += 1
+                k = first + (0 if prev_row is not None else 1)
+                h_all, z_all = h_all[k:], z_all[k:]
+                self._open_step()
+                self._since_step_s = 0.0
+            # A larger jump is no bias and no tyre: the gate below drops what follows.
         # Gate: a row no filter can explain (a spike, a stuck encoder, a gyro jump) is a
         # sensor fault, not a tyre fault; it is dropped before any filter learns from it.
         var_r = self._var_r
@@ -338,6 +351,18 @@ class DiagnosisBank:
         n_bad = int(np.count_nonzero(~keep))
         self.rows_gated += n_bad
         self._gated_run = self._gated_run + n_bad if n_bad else 0
+        if self._gated_run * p.control_period_s >= p.unavailable_after_s:
+            self._hold_s = p.sensor_recover_s
+        elif self._hold_s > 0.0:
+            self._hold_s = p.sensor_recover_s if n_bad else self._hold_s - self._window_s
+        if self._hold_s > 0.0:
+            # A lying sensor (stuck, jumping, a gyro gone wild): no verdict, and the filters
+            # are frozen, learning nothing from it, until the sensors agree again for
+            # ``sensor_recover_s``.
+            self._decision = Hypothesis.UNAVAILABLE
+            self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
+            self._out = self._output()
+            return
         if not keep.any():
             self._decide(0.0)
             self._out = self._output()
@@ -363,7 +388,8 @@ class DiagnosisBank:
         mu /= mu.sum()
         self._mu = mu
         self._log_mu = np.log(mu)
-        if mu[0] >= p.decide_probability:
+        self._since_step_s += self._window_s
+        if mu[0] >= p.decide_probability and self._since_step_s >= p.step_contest_s:
             self._resync()
         self._decide(self._window_s)
         self._out = self._output()
@@ -379,12 +405,6 @@ class DiagnosisBank:
         a harmonic on a wheel is a bump, a lost radius a flat, a moved gyro zero a bias.
         """
         p = self.p
-        if self._gated_run * p.control_period_s >= p.unavailable_after_s:
-            # Encoders and gyro disagree beyond every hypothesis: a lying sensor. No tyre
-            # verdict until the sensors agree again.
-            self._decision = Hypothesis.UNAVAILABLE
-            self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
-            return
         if self._moving_s < p.settle_s:
             self._calibration = self._filters[0].x[:, 0].copy()
             return
@@ -405,6 +425,22 @@ class DiagnosisBank:
         # the data (it leads): during a change it is the one filter that is wrong.
         if self._mu[0] >= p.decide_probability and not self._holds(self._decision):
             self._decision = self._verdict()
+
+    def _open_step(self) -> None:
+        """A step in the yaw residual: the gyro's zero may have moved (the nominal filter
+        re-learns its bias) or a wheel's rolling radius may have stepped (a slip starting or
+        ending, a tyre giving way: each wheel filter re-learns its own radius). Each filter
+        gets one new freedom, and the data that follow decide: a bias does not scale with the
+        wheel's speed, a radius does.
+        """
+        p = self.p
+        for h, kf in zip(self.hypotheses, self._filters, strict=True):
+            if h is Hypothesis.NOMINAL:
+                kf.P[_BG, _BG] += p.bias_rezero_radps**2
+            elif h in (Hypothesis.FLAT_LEFT, Hypothesis.BUMP_LEFT):
+                kf.P[_RL, _RL] += p.radius_step_m**2
+            elif h in (Hypothesis.FLAT_RIGHT, Hypothesis.BUMP_RIGHT):
+                kf.P[_RR, _RR] += p.radius_step_m**2
 
     def _project(self) -> None:
         """The hypotheses' physics as constraints on the estimate (state projection): a flat

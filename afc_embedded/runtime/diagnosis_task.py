@@ -71,7 +71,7 @@ class DiagnosisTask:
         self._cp = CompensationParams(cfg.geometry.wheel_radius_m, cfg.geometry.half_track_m)
         self._comp = CompensationState()
         self._dt = cfg.rates.control_period_s
-        self._last_rows = -1
+        self._last_out: BankOutput | None = None
         self._t0_ns: int | None = None
         self.trace: DiagnosisTrace | None = DiagnosisTrace() if trace else None
 
@@ -91,8 +91,8 @@ class DiagnosisTask:
             rate = float(gyro.values["YawRate"])
         out = self.bank.step(counts, rate)
         self._comp = update_compensation(self._cp, self._comp, out, self._dt)
-        if self.trace is not None and out.rows_used != self._last_rows:
-            self._last_rows = out.rows_used
+        if self.trace is not None and out is not self._last_out:  # a new update
+            self._last_out = out
             tr = self.trace
             tr.t_s.append((now_ns - self._t0_ns) / 1e9)
             tr.probabilities.append(out.probabilities)
