@@ -94,7 +94,9 @@ def tables(runs: list[dict[str, Any]], scenarios: list[str], rmse_seed: int) -> 
     out.append("| scenario | compensation on | compensation off (Table 1 conditions) |")
     out.append("|---|---|---|")
     for s in scenarios:
-        on = [r for r in runs if r["scenario"] == s and r["seed"] == rmse_seed and r["compensation"]]
+        on = [
+            r for r in runs if r["scenario"] == s and r["seed"] == rmse_seed and r["compensation"]
+        ]
         off = [
             r
             for r in runs

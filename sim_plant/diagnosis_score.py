@@ -15,7 +15,7 @@ from typing import Any
 
 from sim_plant.faults import FaultSpec, FaultType, Wheel
 
-__all__ = ["expected_label", "score_diagnosis", "effective_radii"]
+__all__ = ["effective_radii", "expected_label", "score_diagnosis"]
 
 # Seconds after a fault ends during which a verdict still counts as explained by it.
 GRACE_S = 5.0
@@ -98,10 +98,7 @@ def score_diagnosis(
                 continue
             if t >= end:
                 break
-            if d == want:
-                start = t if start is None else start
-            else:
-                start = None
+            start = (t if start is None else start) if d == want else None
         delay = None if start is None else start - f.onset_s
     return {
         "hypothesis": decisions[-1] if decisions else "nominal",

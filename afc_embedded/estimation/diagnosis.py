@@ -113,7 +113,8 @@ class BankParams:
                 raise ValueError(f"diagnosis.{f.name}: expected a number > 0, got {v!r}")
         if not isinstance(self.rows_per_update, int) or not 1 <= self.rows_per_update <= 50:
             raise ValueError(
-                f"diagnosis.rows_per_update: expected an integer 1..50, got {self.rows_per_update!r}"
+                "diagnosis.rows_per_update: expected an integer 1..50, "
+                f"got {self.rows_per_update!r}"
             )
         if not self.gyro_heading_weight <= 1.0:
             raise ValueError(
@@ -309,10 +310,13 @@ class DiagnosisBank:
             # At rest the gyro reads its own bias, and every filter sees it alike: each
             # learns it (that is what separates a bias from a radius difference when the
             # chair drives straight), but no hypothesis gains or loses probability.
+            # Only the bias column: a creeping wheel tells nothing reliable about its radius.
             r = np.eye(len(z_all)) * p.gyro_noise_radps**2
+            h_bias = np.zeros_like(h_all)
+            h_bias[:, _BG] = 1.0
             for kf in self._filters:
                 kf.P = kf.P + kf.Q
-                kf.update(z_all, R=r, H=h_all)
+                kf.update(z_all, R=r, H=h_bias)
             self._out = self._output()
             return
         # Predict: F = I (the parameters persist), so the prior is P + Q with x unchanged;
@@ -534,8 +538,12 @@ class DiagnosisBank:
         mu = self._mu
         # The estimate: the leading filter while it leads clearly, else the (adopted) nominal.
         i = int(np.argmax(mu))
-        src = self._filters[i] if mu[i] >= 0.5 else self._filters[0]
+        lead = mu[i] >= 0.5 and self._moving_s >= self.p.settle_s
+        src = self._filters[i] if lead else self._filters[0]
         est = [float(v) for v in src.x[:, 0]]
+        if not lead and self._moving_s < self.p.settle_s:
+            # Not settled: the radii are not estimated yet; report the nominal ones.
+            est[_RL] = est[_RR] = self.p.wheel_radius_m
         d = self._decision
         if d is Hypothesis.NOMINAL:
             prob = float(mu[0])

@@ -28,7 +28,6 @@ from afc_embedded.runtime.ports import Port
 __all__ = ["DiagnosisTask", "DiagnosisTrace", "bank_params"]
 
 
-
 def bank_params(cfg: ControllerConfig) -> BankParams:
     """The bank's parameters: the chair's nominal geometry, then the [diagnosis] overrides."""
     g = cfg.geometry

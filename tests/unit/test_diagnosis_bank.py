@@ -113,7 +113,7 @@ def test_fault_free_stays_nominal_on_every_seed() -> None:
 def test_names_the_fault_and_the_wheel_once_and_for_good(
     left: RadiusFn, right: RadiusFn, want: Hypothesis, limit_s: float
 ) -> None:
-    bank, dec = run_bank(drive(40.0, left, right))
+    _bank, dec = run_bank(drive(40.0, left, right))
     ch = changes(dec)
     # Hysteresis: one decision, taken once, and held to the end (no flapping).
     assert [h for _, h in ch] == [want], ch
@@ -168,7 +168,7 @@ def test_probabilities_never_collapse_below_the_floor() -> None:
 def test_non_finite_gyro_is_ignored() -> None:
     bank = DiagnosisBank()
     data = drive(5.0)
-    for counts, gyro, _ in data:
+    for counts, _gyro, _ in data:
         bank.step(counts, math.nan)
     assert bank.output.rows_used == 0
     assert bank.output.hypothesis is Hypothesis.NOMINAL
