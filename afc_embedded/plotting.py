@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # headless: CI and servers have no display
 import matplotlib.pyplot as plt
+from matplotlib.axes import Axes
 
 from afc_embedded.plotting_diagnosis import DiagnosisPanel
 
@@ -63,7 +64,7 @@ def plot_run(
     return out
 
 
-def _diagnosis_axes(a: plt.Axes, d: DiagnosisPanel) -> None:
+def _diagnosis_axes(a: Axes, d: DiagnosisPanel) -> None:
     """The bank's probability per hypothesis over time; fault onsets as dashed lines."""
     for i, name in enumerate(d.names):
         a.plot(d.t_s, [p[i] for p in d.probabilities], lw=1.0, label=name)

@@ -140,7 +140,7 @@ class ControllerNode:
                 PeriodicTask(
                     "diagnosis",
                     int(codec.cycle_time_s("FaultDiagnosis") * 1e9),
-                    lambda now_ns: self._send("FaultDiagnosis", self.diagnosis.signals()),
+                    lambda now_ns: self._send("FaultDiagnosis", self.diagnosis.signals(self.codec)),
                     offset_ns=period_ns // 2,
                 ),
             ],

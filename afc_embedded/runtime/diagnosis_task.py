@@ -8,6 +8,7 @@ compensation hook.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -23,9 +24,12 @@ from afc_embedded.estimation.compensation import (
 )
 from afc_embedded.estimation.diagnosis import BankOutput, BankParams, DiagnosisBank
 from afc_embedded.estimation.hypotheses import Hypothesis
+from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.ports import Port
 
 __all__ = ["DiagnosisTask", "DiagnosisTrace", "bank_params"]
+
+log = logging.getLogger("afc.diagnosis")
 
 
 def bank_params(cfg: ControllerConfig) -> BankParams:
@@ -71,6 +75,8 @@ class DiagnosisTask:
         self._comp = CompensationState()
         self._dt = cfg.rates.control_period_s
         self._last_out: BankOutput | None = None
+        self._codes: dict[str, int] | None = None
+        self.failed = False
         self._t0_ns: int | None = None
         self.trace: DiagnosisTrace | None = DiagnosisTrace() if trace else None
 
@@ -88,8 +94,16 @@ class DiagnosisTask:
         rate = None
         if gyro.rx_ns == now_ns and gyro.values:
             rate = float(gyro.values["YawRate"])
-        out = self.bank.step(counts, rate)
-        self._comp = update_compensation(self._cp, self._comp, out, self._dt)
+        if self.failed:
+            return
+        try:
+            out = self.bank.step(counts, rate)
+            self._comp = update_compensation(self._cp, self._comp, out, self._dt)
+        except Exception:  # the bank must never take the chair down with it
+            log.exception("diagnosis bank raised: diagnosis off, nominal geometry from now on")
+            self.failed = True
+            self.compensate = False
+            return
         if self.trace is not None and out is not self._last_out:  # a new update
             self._last_out = out
             tr = self.trace
@@ -120,12 +134,15 @@ class DiagnosisTask:
             return None
         return float(gyro.values["YawRate"]) - self.bank.output.gyro_bias_radps
 
-    def signals(self) -> dict[str, float | int | str]:
-        """``FaultDiagnosis`` signal values (DBC labels resolved by the codec caller)."""
+    def signals(self, codec: WheelchairCodec) -> dict[str, float | int]:
+        """``FaultDiagnosis`` signal values; the hypothesis's code comes from the DBC."""
+        if self._codes is None:
+            self._codes = {v: k for k, v in codec.choices("FaultDiagnosis", "Hypothesis").items()}
         o = self.bank.output
         rl, rr = self.radii()
+        label = Hypothesis.UNAVAILABLE.dbc_label if self.failed else o.hypothesis.dbc_label
         return {
-            "Hypothesis": o.hypothesis.dbc_label,
+            "Hypothesis": self._codes[label],
             "Probability": _unit(o.probability),
             "RadiusLeft": _radius(rl),
             "RadiusRight": _radius(rr),

@@ -19,7 +19,9 @@ from sim_plant.harness import ClosedLoop, LoopOptions
 from .conftest import new_channel
 
 DBC_PATH = Path(__file__).resolve().parents[2] / "dbc" / "afc_wheelchair.dbc"
-DBC = cantools.database.load_file(str(DBC_PATH))
+_DB = cantools.database.load_file(str(DBC_PATH))
+assert isinstance(_DB, cantools.database.can.Database)
+DBC = _DB
 
 
 def _diagnosis_frames(bus: can.BusABC) -> list[tuple[float, dict[str, Any]]]:
@@ -28,7 +30,9 @@ def _diagnosis_frames(bus: can.BusABC) -> list[tuple[float, dict[str, Any]]]:
     out = []
     while (m := bus.recv(timeout=0.0)) is not None:
         if m.arbitration_id == msg_def.frame_id:
-            out.append((m.timestamp, msg_def.decode(m.data, decode_choices=True)))
+            decoded = msg_def.decode(bytes(m.data), decode_choices=True)
+            assert isinstance(decoded, dict)
+            out.append((m.timestamp, dict(decoded)))
     return out
 
 
@@ -108,7 +112,7 @@ def test_a_recorded_run_replays_to_the_same_decisions() -> None:
         recorded.append((counts, rate))
         return orig(counts, rate)
 
-    task.bank.step = record  # type: ignore[method-assign]
+    task.bank.step = record  # type: ignore[method-assign,assignment]
     try:
         loop.run()
     finally:
