@@ -1,0 +1,100 @@
+"""A flat tyre injected with ``cansend`` into the running nodes on ``vcan0``, named by the
+controller's diagnosis bank on the bus (issue #8).
+
+``afc-sim-plant``, ``afc-controller`` (with the tier's VM configuration) and
+``afc-supervisor`` run as separate processes on SocketCAN. Once the chair has driven for
+12 s (the bank has settled), Debian's ``cansend`` puts one ``FaultInject`` frame on the bus
+(FLAT_TYRE, LEFT, 0.04 m, now, for good). ``candump -L`` records everything; afterwards the
+``FaultDiagnosis`` frames are decoded with cantools from the DBC alone, and the test asks
+that the controller names FLAT_LEFT within 5 s of the injection and holds it.
+
+Run inside the tier (the normal pytest run skips it without ``vcan0``)::
+
+    scripts/vcan-run --timeout 1500 -- .venv/bin/python -m pytest -m socketcan \
+        tests/socketcan/test_diagnosis_on_vcan.py -s -p no:cacheprovider
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from afc_embedded.runtime.lifecycle import NodeState
+from tests.socketcan.vcan_runner import (
+    NODE_START_TIMEOUT_S,
+    Rig,
+    cansend,
+    dbc,
+    frame_text,
+    parse_candump_log,
+)
+
+pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
+
+DRIVE_BEFORE_S = 12.0  # the bank settles after 3 s of driving; leave it well settled
+WATCH_AFTER_S = 15.0
+FLAT_DELAY_LIMIT_S = 5.0  # the issue's figure for a flat tyre
+
+
+@pytest.fixture(scope="module")
+def injected(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> dict[str, Any]:
+    out = Path(tmp_path_factory.mktemp("diagnosis"))
+    db = dbc()
+    inject = db.get_message_by_name("FaultInject")
+    data = inject.encode(
+        {
+            "FaultType": "FLAT_TYRE",
+            "Wheel": "LEFT",
+            "ClearAll": 0,
+            "Amplitude": 0.04,
+            "Onset": 0.0,
+            "Duration": 0.0,
+        }
+    )
+    r: dict[str, Any] = {}
+    with Rig(out) as rig:
+        rig.start_plant()
+        rig.start_controller()
+        rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
+        rig.start_supervisor()
+        rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S)
+        rig.mon.settle(DRIVE_BEFORE_S)
+        r["t_inject"] = rig.mark("inject")
+        cansend(frame_text(inject.frame_id, bytes(data)))
+        rig.mon.settle(WATCH_AFTER_S)
+        rig.mark("end")
+        rig.stop_all()
+    frames = parse_candump_log(rig.log_path)
+    diag = db.get_message_by_name("FaultDiagnosis")
+    r["diagnosis"] = [
+        (f.ts, diag.decode(f.data, decode_choices=True))
+        for f in frames
+        if f.can_id == diag.frame_id and f.ts >= r["t_inject"]
+    ]
+    r["injects_seen"] = sum(1 for f in frames if f.can_id == inject.frame_id)
+    return r
+
+
+def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any]) -> None:
+    assert injected["injects_seen"] == 1
+    d = injected["diagnosis"]
+    assert d, "no FaultDiagnosis frame after the injection"
+    names = [str(s["Hypothesis"]) for _, s in d]
+    assert names[-1] == "FLAT_LEFT", names
+    k = len(names) - 1
+    while k > 0 and names[k - 1] == "FLAT_LEFT":
+        k -= 1
+    delay = d[k][0] - injected["t_inject"]
+    print(f"\nvcan: FLAT_LEFT named {delay:.2f} s after cansend (limit {FLAT_DELAY_LIMIT_S} s)")
+    assert delay <= FLAT_DELAY_LIMIT_S
+    assert d[-1][1]["RadiusLeft"] < 0.29
+
+
+def test_fault_diagnosis_period_on_vcan(injected: dict[str, Any]) -> None:
+    ts = [t for t, _ in injected["diagnosis"]]
+    gaps = sorted(b - a for a, b in zip(ts, ts[1:], strict=False))
+    median = gaps[len(gaps) // 2]
+    print(f"vcan: FaultDiagnosis median period {median * 1e3:.1f} ms over {len(ts)} frames")
+    assert abs(median - 0.100) <= 0.010
