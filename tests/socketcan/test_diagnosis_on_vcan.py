@@ -16,6 +16,7 @@ Run inside the tier (the normal pytest run skips it without ``vcan0``)::
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -94,7 +95,7 @@ def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any
 
 def test_fault_diagnosis_period_on_vcan(injected: dict[str, Any]) -> None:
     ts = [t for t, _ in injected["diagnosis"]]
-    gaps = sorted(b - a for a, b in zip(ts, ts[1:], strict=False))
+    gaps = sorted(b - a for a, b in itertools.pairwise(ts))
     median = gaps[len(gaps) // 2]
     print(f"vcan: FaultDiagnosis median period {median * 1e3:.1f} ms over {len(ts)} frames")
     assert abs(median - 0.100) <= 0.010
