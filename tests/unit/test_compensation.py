@@ -132,3 +132,16 @@ def test_scenario_chair_keys_are_checked(tmp_path: Path) -> None:
         load_scenario(f)
     f.write_text("[chair]\nencoder_scale = 1.01\n")
     assert load_scenario(f).chair_params().encoder_counts_per_rev == round(CPR * 1.01)
+
+
+def test_controller_command_line_selects_the_table_1_conditions() -> None:
+    from afc_embedded.cli.controller import build_parser, config_from_args
+
+    off = config_from_args(build_parser().parse_args(["--no-fault-compensation"]))
+    on = config_from_args(build_parser().parse_args(["--fault-compensation"]))
+    default = config_from_args(build_parser().parse_args([]))
+    assert (off.fault_compensation, on.fault_compensation, default.fault_compensation) == (
+        False,
+        True,
+        True,
+    )
