@@ -24,8 +24,11 @@ __all__ = ["CompensationParams", "CompensationState", "update_compensation"]
 class CompensationParams:
     wheel_radius_m: float = 0.30
     half_track_m: float = 0.30
-    # Time constant of the track-scale estimate while NOMINAL (it must not follow noise).
-    scale_tau_s: float = 10.0
+    # Time constant of the track-scale estimate while NOMINAL: short, so that the mean of
+    # the two radii used is the nominal one at every instant (the common mode of the two
+    # radii is what the gyro sees worst; the track absorbs it, and the heading does not
+    # depend on it).
+    scale_tau_s: float = 0.1
     # Bounds on the learnt scale: outside them the geometry is not believed (stays nominal).
     max_scale_error: float = 0.10
 
