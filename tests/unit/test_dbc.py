@@ -58,7 +58,7 @@ ENUMS: dict[tuple[str, str], dict[int, str]] = {
         9: "TRAJECTORY_DONE", 10: "PLANT_FAULT"},
     ("FaultDiagnosis", "Hypothesis"): {
         0: "NOMINAL", 1: "FLAT_LEFT", 2: "FLAT_RIGHT", 3: "BUMP_LEFT", 4: "BUMP_RIGHT",
-        5: "SLIP", 6: "GYRO_BIAS", 15: "UNAVAILABLE"},
+        5: "SLIP", 15: "UNAVAILABLE"},
     ("FaultInject", "FaultType"): {
         0: "CLEAR", 1: "FLAT_TYRE", 2: "BUMP", 3: "SLIP", 4: "ENCODER_STUCK",
         5: "ENCODER_NOISE", 6: "ENCODER_SPIKE", 7: "ENCODER_DROPOUT", 8: "GYRO_BIAS",
