@@ -130,8 +130,9 @@ class DiagnosisTask:
         """The bias-corrected gyro rate for the heading blend, None unless compensating."""
         if not self.compensate or not gyro.values:
             return None
-        if self.bank.output.hypothesis is Hypothesis.UNAVAILABLE:
-            return None
+        out = self.bank.output
+        if out.hypothesis is Hypothesis.UNAVAILABLE or not out.settled:
+            return None  # like the geometry: only once the bank has settled
         return float(gyro.values["YawRate"]) - self.bank.output.gyro_bias_radps
 
     def signals(self, codec: WheelchairCodec) -> dict[str, float | int]:
