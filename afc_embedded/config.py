@@ -88,6 +88,10 @@ class ControllerConfig:
     law_params: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
     # How the motor drives are reached (afc_embedded/drives): this project's DBC by default.
     drive: DriveConfig = field(default_factory=DriveConfig)
+    # Feed the diagnosis bank's radii and track into odometry and eq. 18, and blend the
+    # gyro into the heading (docs/diagnosis.md). [diagnosis]: overrides of the bank's params.
+    fault_compensation: bool = True
+    diagnosis: Mapping[str, float] = field(default_factory=dict)
 
     def validate(self, where: str = "config") -> ControllerConfig:
         if self.controller not in CONTROLLERS:
@@ -143,7 +147,12 @@ class ControllerConfig:
             raise ConfigError(
                 f"{where}: unknown section(s) {', '.join(unknown)}; expected {', '.join(SECTIONS)}"
             )
-        tables = {"antifragile": self.antifragile, "inner_pid": self.inner_pid, **self.law_params}
+        tables = {
+            "antifragile": self.antifragile,
+            "inner_pid": self.inner_pid,
+            "diagnosis": self.diagnosis,
+            **self.law_params,
+        }
         for section, table in tables.items():
             for k, v in table.items():
                 if not isinstance(v, (int, float, bool)) or not math.isfinite(float(v)):
@@ -158,6 +167,17 @@ class ControllerConfig:
                 build_law(self, name)
             except ConfigError as e:
                 raise ConfigError(f"{where}: {e}") from None
+        if not isinstance(self.fault_compensation, bool):
+            raise ConfigError(
+                f"{where}: fault_compensation: expected true or false, "
+                f"got {self.fault_compensation!r}"
+            )
+        from afc_embedded.runtime.diagnosis_task import bank_params
+
+        try:
+            bank_params(self)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
         return self
 
 
@@ -206,7 +226,7 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             top[key] = _section(where, SafetyConfig, value, key)
         elif key == "drive":
             top[key] = drive_from_table(where, value)
-        elif key in ("antifragile", "inner_pid"):
+        elif key in ("antifragile", "inner_pid", "diagnosis"):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
             top[key] = dict(value)
@@ -214,13 +234,19 @@ def load_config(path: str | Path, base: ControllerConfig | None = None) -> Contr
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: [{key}]: expected a table")
             law_params[key] = dict(value)
-        elif key in ("controller", "trajectory", "trajectory_scale", "waypoints_file"):
+        elif key in (
+            "controller",
+            "trajectory",
+            "trajectory_scale",
+            "waypoints_file",
+            "fault_compensation",
+        ):
             top[key] = value
         else:
             raise ConfigError(
                 f"{where}: unknown key {key!r}; expected controller, trajectory, "
-                "trajectory_scale, waypoints_file, [geometry], [rates], [safety], "
-                + ", ".join(f"[{name}]" for name in (*SECTIONS, "drive"))
+                "trajectory_scale, waypoints_file, fault_compensation, [geometry], [rates], "
+                "[safety], [diagnosis], " + ", ".join(f"[{name}]" for name in (*SECTIONS, "drive"))
             )
     if law_params:
         top["law_params"] = law_params

@@ -27,6 +27,7 @@ from afc_embedded.runtime.scorer import TruthScorer
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
+from sim_plant.diagnosis_score import diagnosis_report
 from sim_plant.drives import build_plant
 from sim_plant.node import PlantNode
 from sim_plant.recording import BusRecorder
@@ -79,12 +80,13 @@ class ClosedLoop:
         ]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
         drive = opts.controller.drive
+        chair = scenario.chair_params(opts.plant_params)  # the scenario's true geometry
         self.plant: PlantNode = build_plant(
             drive.kind,
             self.buses[0],
             codecs[0],
-            opts.plant_params,
-            scenario.fault_set(opts.plant_params),
+            chair,
+            scenario.fault_set(chair),
             seed=seed,
             initial_pose=self.trajectory.start_pose,
             node_ids=drive.node_ids,
@@ -184,6 +186,7 @@ class ClosedLoop:
             **law_report(c),
             "plausibility_trips": c.counters.plausibility,
             **self.truth.report(),
+            "diagnosis": diagnosis_report(c, self.plant, duration_s),
         }
 
     def close(self) -> None:

@@ -17,13 +17,14 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Protocol
 
 from afc_embedded.control.inner_pid import PidState, SingularPerturbationPid
-from afc_embedded.control.kinematics import wheel_setpoints
+from afc_embedded.control.kinematics import wheel_setpoints, wheel_setpoints_for
 from afc_embedded.control.limits import LimiterState, LimitsParams, limit_body
 from afc_embedded.control.types import (
     BodyCommand,
     LawStatus,
     Measured,
     ReferenceSample,
+    WheelGeometry,
     WheelSpeeds,
 )
 from afc_embedded.errors import ConfigError
@@ -105,8 +106,15 @@ class TrackingCascade:
         )
 
     def step(
-        self, s: CascadeState, ref: ReferenceSample, meas: Measured, wheels: WheelSpeeds
+        self,
+        s: CascadeState,
+        ref: ReferenceSample,
+        meas: Measured,
+        wheels: WheelSpeeds,
+        geometry: WheelGeometry | None = None,
     ) -> tuple[CascadeState, tuple[float, float], LawStatus]:
+        """``geometry``: the estimated wheel radii and track for eq. 18 (fault
+        compensation); None uses the nominal ones."""
         outer_state, targets, body, ostatus = s.outer, s.targets, s.body, s.outer_status
         limiter = s.limiter
         fallback = False
@@ -117,7 +125,12 @@ class TrackingCascade:
             )
             if lclamped:
                 ostatus = replace(ostatus, clamped=ostatus.clamped + lclamped)
-            targets = _clamp(wheel_setpoints(body, self.r, self.b), self.max_target)
+            targets = _clamp(
+                wheel_setpoints(body, self.r, self.b)
+                if geometry is None
+                else wheel_setpoints_for(body, geometry),
+                self.max_target,
+            )
             fallback = ostatus.fallback
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)

@@ -37,6 +37,7 @@ from afc_embedded.planning import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus_health import BusHealth
 from afc_embedded.runtime.clock import Clock
+from afc_embedded.runtime.diagnosis_task import DiagnosisTask
 from afc_embedded.runtime.lifecycle import (
     Lifecycle,
     LifecycleInputs,
@@ -134,6 +135,7 @@ class ControllerNode:
         self.switch_monitor = SwitchMonitor(window=self.laws[self.active_law].n_outer * 2)
         self.cascade: TrackingCascade = self.laws[self.active_law]
         self.cascade_state: CascadeState = self.cascade.initial_state()
+        self.diagnosis = DiagnosisTask(config)
         self._dt_s = r.control_period_s
         self._enc_cycle_s = self.drive_if.feedback_period_s
         self._arm_ns = 0
@@ -185,6 +187,12 @@ class ControllerNode:
                     self._send_tracking,
                     offset_ns=period_ns // 2,
                 ),
+                PeriodicTask(
+                    "diagnosis",
+                    int(codec.cycle_time_s("FaultDiagnosis") * 1e9),
+                    lambda now_ns: self._send("FaultDiagnosis", self.diagnosis.signals(self.codec)),
+                    offset_ns=period_ns // 2,
+                ),
             ],
         )
         # Looked up once: the control tick reads its own stats every period.
@@ -196,6 +204,7 @@ class ControllerNode:
         # A trip raised after last tick's lifecycle step (a frame we could not encode) is
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
+        self.diagnosis.tick(now_ns, self.encoders, self.gyro)
         self._check_overrun()
         self._check_drive(now_ns)
         prev = self.lifecycle
@@ -264,7 +273,15 @@ class ControllerNode:
         counts, steps = sample.counts, sample.steps
         first = self.odometry.counts is None
         dt_s = max(steps, 1) * self._enc_cycle_s
-        self.odometry = update_odometry(self._odo_params, self.odometry, counts, dt_s)
+        self.odometry = update_odometry(
+            self._odo_params,
+            self.odometry,
+            counts,
+            dt_s,
+            self.diagnosis.geometry(),  # fault compensation (None: nominal geometry)
+            self.diagnosis.yaw_rate(self.gyro),
+            self.diagnosis.gyro_weight,
+        )
         if not first:
             self._check_plausibility(now_ns, dt_s)
         self.encoders.put({"LeftCount": counts[0], "RightCount": counts[1]}, now_ns)
@@ -457,7 +474,7 @@ class ControllerNode:
         wheels = WheelSpeeds(o.wheel_left_radps, o.wheel_right_radps)
         try:
             self.cascade_state, volts, status = self.cascade.step(
-                self.cascade_state, ref, meas, wheels
+                self.cascade_state, ref, meas, wheels, self.diagnosis.geometry()
             )
         except Exception:  # a law must never take the chair down with it
             log.exception("control law raised; safe stop")
