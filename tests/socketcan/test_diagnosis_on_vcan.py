@@ -34,13 +34,15 @@ from tests.socketcan.vcan_runner import (
 
 pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
 
-DRIVE_BEFORE_S = 12.0  # the bank settles after 3 s of driving; leave it well settled
-WATCH_AFTER_S = 15.0
+DRIVE_BEFORE_S = 12.0  # node time; the bank settles after 3 s of driving; leave it well settled
+WATCH_AFTER_S = 8.0  # node time
 FLAT_DELAY_LIMIT_S = 5.0  # the figure for a flat tyre
 
 
 @pytest.fixture(scope="module")
-def injected(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) -> dict[str, Any]:
+def injected(
+    tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
+) -> dict[str, Any]:
     out = Path(tmp_path_factory.mktemp("diagnosis"))
     db = dbc()
     inject = db.get_message_by_name("FaultInject")
@@ -54,17 +56,20 @@ def injected(tmp_path_factory: pytest.TempPathFactory, can_utils_session: None) 
             "Duration": 0.0,
         }
     )
-    r: dict[str, Any] = {}
-    with Rig(out) as rig:
+    # Every node runs K times slower (the tier's time scale): node-time figures are
+    # wall-clock figures / K.
+    k = time_scale
+    r: dict[str, Any] = {"k": k}
+    with Rig(out, k) as rig:
         rig.start_plant()
         rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
         rig.start_supervisor()
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S)
-        rig.mon.settle(DRIVE_BEFORE_S)
+        rig.mon.settle(DRIVE_BEFORE_S * k)
         r["t_inject"] = rig.mark("inject")
         cansend(frame_text(inject.frame_id, bytes(data)))
-        rig.mon.settle(WATCH_AFTER_S)
+        rig.mon.settle(WATCH_AFTER_S * k)
         rig.mark("end")
         rig.stop_all()
     frames = parse_candump_log(rig.log_path)
@@ -87,15 +92,18 @@ def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any
     k = len(names) - 1
     while k > 0 and names[k - 1] == "FLAT_LEFT":
         k -= 1
-    delay = d[k][0] - injected["t_inject"]
-    print(f"\nvcan: FLAT_LEFT named {delay:.2f} s after cansend (limit {FLAT_DELAY_LIMIT_S} s)")
+    delay = (d[k][0] - injected["t_inject"]) / injected["k"]  # node time
+    print(
+        f"\nvcan: FLAT_LEFT named {delay:.2f} s (node time, K {injected['k']:g}) after cansend "
+        f"(limit {FLAT_DELAY_LIMIT_S} s)"
+    )
     assert delay <= FLAT_DELAY_LIMIT_S
     assert d[-1][1]["RadiusLeft"] < 0.29
 
 
 def test_fault_diagnosis_period_on_vcan(injected: dict[str, Any]) -> None:
     ts = [t for t, _ in injected["diagnosis"]]
-    gaps = sorted(b - a for a, b in itertools.pairwise(ts))
+    gaps = sorted((b - a) / injected["k"] for a, b in itertools.pairwise(ts))  # node time
     median = gaps[len(gaps) // 2]
     print(f"vcan: FaultDiagnosis median period {median * 1e3:.1f} ms over {len(ts)} frames")
     assert abs(median - 0.100) <= 0.010
