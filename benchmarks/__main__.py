@@ -20,6 +20,8 @@ from typing import Any
 # Section modules, each with ``run(quick: bool) -> dict``. Add new sections here.
 SECTIONS: list[str] = [
     "benchmarks.bench_controllers",
+    "benchmarks.bench_diagnosis",
+    "benchmarks.bench_realtime",
 ]
 
 

@@ -95,5 +95,7 @@ def build_config(
 ) -> ControllerConfig:
     """The configuration of one run: ``base`` with ``controller`` selected and overrides on."""
     check_controllers([controller])
-    cfg = replace(base or ControllerConfig(), controller=controller)
+    # The paper's conditions unless an override says otherwise: no fault compensation (the
+    # controller package turns it on by default; the paper's controllers have none).
+    cfg = replace(base or ControllerConfig(fault_compensation=False), controller=controller)
     return apply_overrides(cfg, overrides or {}, where)
