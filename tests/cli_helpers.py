@@ -12,7 +12,7 @@ MODULES = {
     "afc-controller": "afc_embedded.cli.controller",
     "afc-sim-plant": "sim_plant.cli",
     "afc-supervisor": "afc_embedded.cli.supervisor",
-    "afc-demo": "afc_embedded.cli.demo",
+    "afc-demo": "sim_plant.demo",
     "afc-eval": "sim_plant.evaluation.cli",
 }
 

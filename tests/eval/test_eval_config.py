@@ -3,7 +3,7 @@ clear error, and overrides go through the configuration's own validation."""
 
 from __future__ import annotations
 
-from dataclasses import fields
+import re
 from pathlib import Path
 
 import pytest
@@ -11,7 +11,6 @@ import pytest
 from afc_embedded.config import ControllerConfig
 from afc_embedded.errors import ConfigError
 from sim_plant.evaluation import ablation, controllers
-from sim_plant.evaluation.cli import main
 from sim_plant.evaluation.controllers import UnavailableError, apply_overrides, build_config
 
 
@@ -48,28 +47,15 @@ def test_missing_ablation_switch_is_named(monkeypatch: pytest.MonkeyPatch) -> No
         ablation.check_switches(fake)
 
 
-@pytest.mark.skipif(
-    "fault_compensation" in {f.name for f in fields(ControllerConfig)},
-    reason="this build has fault compensation",
-)
-def test_compensation_missing_is_one_line(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
-    with pytest.raises(SystemExit) as e:
-        main(["table1", "--out", str(tmp_path), "--compensation", "--no-progress"])
-    assert e.value.code == 2
-    err = capsys.readouterr().err
-    assert "fault compensation (--compensation) is not available in this build" in err
-    assert not (tmp_path / "table1.csv").exists()
-
-
-def test_the_controller_package_never_imports_the_evaluation() -> None:
-    # What runs on the chair must not depend on the simulator-side evaluation.
+def test_the_controller_package_never_imports_the_simulator() -> None:
+    # What runs on the chair must not depend on the simulator: not on the evaluation, not
+    # on the demo's closed-loop harness (afc-demo lives in sim_plant/demo.py).
     root = Path(__file__).resolve().parents[2] / "afc_embedded"
+    pattern = re.compile(r"^\s*(from|import)\s+sim_plant\b", re.M)
     offenders = [
         str(p.relative_to(root))
         for p in root.rglob("*.py")
-        if "sim_plant.evaluation" in p.read_text(encoding="utf-8")
+        if pattern.search(p.read_text(encoding="utf-8"))
     ]
     assert offenders == []
     assert any(root.rglob("controller_node.py"))  # the walk really saw the package

@@ -132,7 +132,7 @@ def test_a_recorded_run_replays_to_the_same_decisions() -> None:
 
 
 def test_demo_report_has_the_diagnosis_and_the_plot_its_panel(tmp_path: Path) -> None:
-    from afc_embedded.cli import demo
+    from sim_plant import demo
 
     out = tmp_path / "r.json"
     png = tmp_path / "r.png"

@@ -35,7 +35,7 @@ def _run(scenario: str, seed: int = 0) -> dict[str, object]:
 
 @pytest.mark.parametrize("scenario", SENSOR)
 def test_demo_json_reports_the_stop_delay_and_true_speed(scenario: str, tmp_path: Path) -> None:
-    from afc_embedded.cli.demo import main
+    from sim_plant.demo import main
 
     out = tmp_path / "r.json"
     assert main(["--scenario", scenario, "--json", str(out), "--no-plot", "-q"]) == 0

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from afc_embedded.cli import controller, demo
+from afc_embedded.cli import controller
+from sim_plant import demo
 
 
 def _fails(main: object, argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
