@@ -521,17 +521,24 @@ class Rig:
     def _scale(self) -> list[str]:
         return ["--time-scale", f"{self.time_scale:g}"]
 
-    def start_plant(self, start: tuple[float, float, float] | None = None) -> Proc:
+    def start_plant(
+        self, start: tuple[float, float, float] | None = None, drive: str | None = None
+    ) -> Proc:
         # The default command watchdog (50 ms, x K). A 2 ms RK4 sub-step (the coarsest that
         # resolves L/R; the model rejects more) halves the physics' cost in the slow VM.
         args = ["--bus", self.channel, "--substep", "0.002", *self._scale()]
+        if drive is not None:
+            args += ["--drive", drive]
         if start is not None:
             args += ["--start", ",".join(f"{v:.5f}" for v in start)]
         return self._start("afc-sim-plant", args)
 
-    def start_controller(self) -> Proc:
+    def start_controller(self, drive: str | None = None) -> Proc:
         # The default configuration (no configuration file): no widened safety value.
-        return self._start("afc-controller", ["--bus", self.channel, *self._scale()])
+        args = ["--bus", self.channel, *self._scale()]
+        if drive is not None:
+            args += ["--drive", drive]
+        return self._start("afc-controller", args)
 
     def start_supervisor(self) -> Proc:
         args = ["--bus", self.channel, "--periodic", "kernel", *self._scale()]
