@@ -130,3 +130,39 @@ def steps_between(prev_ns: int | None, now_ns: int, period_s: float) -> int:
     if prev_ns is None:
         return 1
     return max(1, round((now_ns - prev_ns) / (period_s * 1e9)))
+
+
+class FeedbackSamples:
+    """Wheel samples of a drive whose feedback frames carry no counter, with their intervals.
+
+    The interval of a sample is the receive-time gap to the previous one, rounded to whole
+    feedback periods (``steps_between``). Receive time is the tick's time: a controller that
+    was late drains several samples in one tick, and those came one period apart, not at
+    once. So the samples of one drain share the gap since the previous drain's last sample:
+    each gets one period, the first the rest of the gap (a lost frame before the backlog).
+    Without this, a backlog of two became one sample of half the speed and one of full
+    speed: a spurious acceleration that the plausibility check stops the chair for.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._samples: list[WheelSample] = []
+        self._last_ns: int | None = None  # receive time of the latest sample
+        self._base_ns: int | None = None  # receive time of the sample before this drain
+        self._first = 0  # index in _samples of this drain's first sample
+
+    def add(self, counts: tuple[int, int], now_ns: int) -> None:
+        if now_ns != self._last_ns or not self._samples:
+            self._base_ns, self._first = self._last_ns, len(self._samples)
+        self._last_ns = now_ns
+        self._samples.append(WheelSample(counts, 1))
+        batch = self._samples[self._first :]
+        total = steps_between(self._base_ns, now_ns, self.period_s)
+        steps = [max(1, total - (len(batch) - 1))] + [1] * (len(batch) - 1)
+        self._samples[self._first :] = [
+            WheelSample(s.counts, n) for s, n in zip(batch, steps, strict=True)
+        ]
+
+    def take(self) -> list[WheelSample]:
+        out, self._samples = self._samples, []
+        return out

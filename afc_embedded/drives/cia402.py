@@ -45,8 +45,8 @@ from afc_embedded.drives.base import (
     DriveAdapter,
     DriveCommandTick,
     DriveHealth,
+    FeedbackSamples,
     WheelSample,
-    steps_between,
     wheel_counts,
 )
 from afc_embedded.drives.canopen_net import ClockedNetwork, heartbeat_od, load_od
@@ -151,8 +151,7 @@ class Cia402Drive(DriveAdapter):
         self._hb_timeout_ns = int(cfg.heartbeat_timeout_s * 1e9)
         self._enable_timeout_ns = int(cfg.enable_timeout_s * 1e9)
         self._now_ns = 0
-        self._samples: list[WheelSample] = []
-        self._last_sample_ns: int | None = None
+        self._samples = FeedbackSamples(self.feedback_period_s)
         self._armed_ns: int | None = None
         self._rpm_per_radps = cfg.gear_ratio * 60.0 / (2.0 * math.pi)
 
@@ -213,10 +212,8 @@ class Cia402Drive(DriveAdapter):
             wheel_counts(left.position / cpm, left.direction, g, self.cpr),
             wheel_counts(right.position / cpm, right.direction, g, self.cpr),
         )
-        steps = steps_between(self._last_sample_ns, self._now_ns, self.feedback_period_s)
-        self._last_sample_ns = self._now_ns
         left.new_position = right.new_position = False
-        self._samples.append(WheelSample(counts, steps))
+        self._samples.add(counts, self._now_ns)
 
     def _on_tpdo2(self, i: int, m: Any) -> None:
         self.drives[i].velocity_rpm = int(m["Velocity actual value"].raw)
@@ -225,8 +222,7 @@ class Cia402Drive(DriveAdapter):
         return [int(d.node.tpdo[1].cob_id) for d in self.drives]
 
     def take_samples(self) -> list[WheelSample]:
-        out, self._samples = self._samples, []
-        return out
+        return self._samples.take()
 
     # ----------------------------------------------------------------- health
     def _alive(self, d: _Drive, now_ns: int) -> bool:

@@ -29,9 +29,9 @@ from afc_embedded.drives.base import (
     DriveAdapter,
     DriveCommandTick,
     DriveHealth,
+    FeedbackSamples,
     WheelSample,
     motor_revs_per_s,
-    steps_between,
     wheel_counts,
 )
 from afc_embedded.drives.cansimple import (
@@ -93,8 +93,7 @@ class OdriveDrive(DriveAdapter):
         self.feedback_period_s = self.codec.cycle_time_s("Get_Encoder_Estimates")
         self._hb_timeout_ns = int(cfg.heartbeat_timeout_s * 1e9)
         self._enable_timeout_ns = int(cfg.enable_timeout_s * 1e9)
-        self._samples: list[WheelSample] = []
-        self._last_sample_ns: int | None = None
+        self._samples = FeedbackSamples(self.feedback_period_s)
         self._armed_ns: int | None = None
         self._estop_sent = False
         self.state_requests = 0
@@ -152,17 +151,14 @@ class OdriveDrive(DriveAdapter):
             wheel_counts(left.pos_revs, left.direction, g, self.cpr),
             wheel_counts(right.pos_revs, right.direction, g, self.cpr),
         )
-        steps = steps_between(self._last_sample_ns, now_ns, self.feedback_period_s)
-        self._last_sample_ns = now_ns
         left.new_estimate = right.new_estimate = False
-        self._samples.append(WheelSample(counts, steps))
+        self._samples.add(counts, now_ns)
 
     def feedback_ids(self) -> list[int]:
         return [self.codec.frame_id("Get_Encoder_Estimates", a.node_id) for a in self.axes]
 
     def take_samples(self) -> list[WheelSample]:
-        out, self._samples = self._samples, []
-        return out
+        return self._samples.take()
 
     # ----------------------------------------------------------------- health
     def _alive(self, a: _Axis, now_ns: int) -> bool:

@@ -148,6 +148,10 @@ def _run(kind: str, out: Path, k: float) -> dict[str, Any]:
         rig.mon.settle(rig.s(AFTER_KILL_S))
         t_end = rig.mark("end")
         rig.stop_all()
+        why = ("ERROR", "WARNING", "overrun", "implausible")
+        r["controller_log"] = [ln for ln in ctl.text().splitlines() if any(w in ln for w in why)][
+            -12:
+        ]
         r["summaries"] = rig.summaries()
         r["tails"] = rig.tails()
     r["marks"] = rig.marks
