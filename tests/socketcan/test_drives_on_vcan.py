@@ -182,7 +182,10 @@ def _run(kind: str, out: Path, k: float) -> dict[str, Any]:
     feed = ODRIVE_INPUT_VEL if kind == "odrive" else (CIA_CONTROLLER_HEARTBEAT,)
     last_feed = max(f.ts for f in frames if f.can_id in feed and f.ts <= t_end)
     r["last_feed_after_kill_mark_s"] = last_feed - t_kill
-    r["controller_frames_after_last_feed"] = len(of_id(frames, ID_CTL_STATUS, last_feed + 0.05))
+    mine = {ID_CTL_STATUS, *feed}  # frames only the controller sends
+    r["controller_frames_after_kill"] = sum(
+        1 for f in frames if f.can_id in mine and f.ts > t_kill + SLACK_S
+    )
     r["stop_after_s"] = {}
     r["status_after_stop_not_stopped"] = {}
     for i in ids:
@@ -229,7 +232,7 @@ def test_drive_kind_on_vcan(
         assert gap < HEARTBEAT_TIMEOUT_S * k, (i, gap)
     # kill -9 of the controller: its frames stop at once ...
     assert r["last_feed_after_kill_mark_s"] <= SLACK_S, r["last_feed_after_kill_mark_s"]
-    assert r["controller_frames_after_last_feed"] == 0
+    assert r["controller_frames_after_kill"] == 0
     # ... and each drive stops by its own watchdog, 0.050 s x K after the last frame that
     # fed it: not before (it counts from the drain of that frame), and within it plus one
     # plant tick and one period of the status frame that shows it, all x K, plus the slack.
