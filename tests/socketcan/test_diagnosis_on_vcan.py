@@ -83,6 +83,7 @@ def injected(
     return r
 
 
+@pytest.mark.timeout(1800)  # the first test of the module runs the K-times-slower fixture
 def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any]) -> None:
     assert injected["injects_seen"] == 1
     d = injected["diagnosis"]
