@@ -67,7 +67,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     med = statistics.median(ticks)
     updates = [c for c in ticks if c > 3.0 * med] or ticks
     ticks_sorted = sorted(ticks)
-    return {
+    out: dict[str, Any] = {
         "ticks": n,
         "rows_per_update": every,
         "tick_median_us": statistics.median(ticks),
@@ -81,12 +81,11 @@ def run(quick: bool = False) -> dict[str, Any]:
         "python": platform.python_version(),
         "load_average_1min": os.getloadavg()[0],
     }
+    report(out)
+    return out
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--quick", action="store_true", help="3000 ticks instead of 20000")
-    r = run(ap.parse_args(argv).quick)
+def report(r: dict[str, Any]) -> None:
     print(
         f"diagnosis bank, python {r['python']}, {r['ticks']} ticks, one update per "
         f"{r['rows_per_update']} ticks"
@@ -101,6 +100,12 @@ def main(argv: list[str] | None = None) -> None:
         f"  budget: {r['budget_median_us']:.0f} us median per tick: {ok}; "
         f"final hypothesis {r['final_hypothesis']}"
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--quick", action="store_true", help="3000 ticks instead of 20000")
+    run(ap.parse_args(argv).quick)
 
 
 if __name__ == "__main__":
