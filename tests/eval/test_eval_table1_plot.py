@@ -44,10 +44,10 @@ _direct: dict[str, dict[str, Any]] = {}
 def direct(scenario: str) -> dict[str, Any]:
     """The same run straight through ClosedLoop (no afc-eval code), once per scenario."""
     if scenario not in _direct:
+        # The paper's conditions, which afc-eval table1 uses: no fault compensation.
+        paper = ControllerConfig(fault_compensation=False)
         loop = ClosedLoop(
-            LoopOptions(
-                controller=ControllerConfig(), scenario=scenario, seed=0, duration_s=DURATION_S
-            )
+            LoopOptions(controller=paper, scenario=scenario, seed=0, duration_s=DURATION_S)
         )
         try:
             _direct[scenario] = loop.run().report
