@@ -21,6 +21,7 @@ from afc_embedded.control.types import Pose
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
+from afc_embedded.runtime.heap import prepare_for_realtime
 from afc_embedded.runtime.scheduler import Executor
 from afc_embedded.runtime.time_scale import add_time_scale_argument, check_time_scale, clock_for
 from sim_plant import model
@@ -163,16 +164,19 @@ def main(argv: list[str] | None = None) -> int:
         args.time_scale,
     )
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
+    gc_pauses = prepare_for_realtime()
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
     finally:
+        gc_pauses.stop()
         if frame_log:
             frame_log.close()
         bus.shutdown()
     c = node.counters
     print(
         f"{PROG}: {c.ticks} ticks, frames sent {c.frames_sent}, received {c.frames_received}, "
-        f"command timeouts {c.command_timeouts}, E2E errors {codec.e2e_error_count()}",
+        f"command timeouts {c.command_timeouts}, E2E errors {codec.e2e_error_count()}, "
+        f"{gc_pauses.line()}",
         file=sys.stderr,
     )
     return 0

@@ -30,6 +30,7 @@ from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
 from afc_embedded.runtime.clock import Clock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
+from afc_embedded.runtime.heap import prepare_for_realtime
 from afc_embedded.runtime.lifecycle import NodeState
 from afc_embedded.runtime.listen_only import ListenOnlyBus
 from afc_embedded.runtime.scheduler import Executor
@@ -260,9 +261,11 @@ def main(argv: list[str] | None = None) -> int:
     if listen_only:
         log.warning("dry run: listen-only, nothing is sent on %s", describe(kw))
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
+    gc_pauses = prepare_for_realtime()
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
     finally:
+        gc_pauses.stop()
         node.shutdown()
         if frame_log:
             frame_log.close()
@@ -273,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         f"overruns {node.scheduler.overruns()}, frames sent {node.counters.frames_sent}, "
         f"received {node.counters.frames_received}, E2E errors {codec.e2e_error_count()}, "
         f"final state {node.lifecycle.state.name} ({node.lifecycle.reason.name}), "
-        f"time scale {args.time_scale:g}",
+        f"time scale {args.time_scale:g}, longest period {(st.period_max_ns or 0) / 1e6:.1f} ms, "
+        f"{gc_pauses.line()}",
         file=sys.stderr,
     )
     return 0 if node.lifecycle.state is not NodeState.FAULT else EXIT_RUNTIME

@@ -23,6 +23,7 @@ from afc_embedded.control.registry import CONTROLLERS
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, open_bus
+from afc_embedded.runtime.heap import prepare_for_realtime
 from afc_embedded.runtime.scheduler import Executor
 from afc_embedded.runtime.supervisor_node import (
     TRAJECTORY_SELECT,
@@ -133,15 +134,23 @@ def main(argv: list[str] | None = None) -> int:
     kernel = args.periodic == "kernel"
     node = SupervisorNode(bus, codec, script, kernel_periodic=kernel, time_scale=args.time_scale)
     until = clock.now_ns() + int(args.duration * 1e9) if args.duration else None
+    gc_pauses = prepare_for_realtime()
     try:
         Executor(clock, [node.scheduler]).run(until_ns=until, should_stop=stop)
     finally:
+        gc_pauses.stop()
         node.shutdown()
         bus.shutdown()
     if kernel:
-        print(f"{PROG}: DriveCommand was timed by the kernel (broadcast manager)", file=sys.stderr)
+        print(
+            f"{PROG}: DriveCommand was timed by the kernel (broadcast manager), {gc_pauses.line()}",
+            file=sys.stderr,
+        )
     else:
-        print(f"{PROG}: sent {node.frames_sent} DriveCommand frames", file=sys.stderr)
+        print(
+            f"{PROG}: sent {node.frames_sent} DriveCommand frames, {gc_pauses.line()}",
+            file=sys.stderr,
+        )
     return 0
 
 

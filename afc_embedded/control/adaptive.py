@@ -33,15 +33,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
-from scipy import sparse
 
 from afc_embedded.control.tracking_law import KinematicTrackingLaw
 from afc_embedded.control.types import BodyCommand, LawStatus, Measured, ReferenceSample
 
 __all__ = ["AdaptiveMpc", "AdaptiveParams", "AdaptiveState"]
-
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +119,13 @@ class AdaptiveMpc:
     """
 
     def __init__(self, params: AdaptiveParams | None = None, outer_period_s: float = 0.05):
+        # OSQP and scipy.sparse are imported here, not at the top: every node imports this
+        # module (the config knows every law's parameters), and the two cost about 0.7 s of
+        # start-up on a PC, 20-40 s under an emulator, for a law most runs never build.
+        import osqp
+        from scipy import sparse
+
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self.params = p = params if params is not None else AdaptiveParams()
         if not (math.isfinite(outer_period_s) and outer_period_s > 0.0):
             raise ValueError(f"outer_period_s must be finite and > 0, got {outer_period_s!r}")
@@ -270,7 +273,7 @@ class AdaptiveMpc:
         self.solves += 1
         info = res.info
         ok = (
-            info.status_val == _SOLVED
+            info.status_val == self._solved
             and info.run_time <= p.solve_budget_s
             and res.x is not None
             and np.isfinite(res.x).all()

@@ -6,14 +6,17 @@ tier runs every node K times slower (``--time-scale K``) and checks the default 
 
 K comes from a measurement made where the nodes will run, just before they start: the real
 node code, as two processes on the tier's SocketCAN channel, for a few seconds of driving.
-A forked child runs the plant (``PlantNode``, the tier's 2 ms sub-step); this process runs
-the controller and a supervisor that arms it; both on a ``ScaledClock(TRIAL_K)`` (the
-controller with lenient watchdogs: this run measures, it tests nothing). Each
+Two forked children run the plant (``build_plant``, the tier's 2 ms sub-step) and the
+controller with a supervisor that arms it, both on a ``ScaledClock(TRIAL_K)`` (the
+controller with lenient watchdogs: this run measures, it tests nothing), each with its
+start-up heap frozen as a node process freezes it (``afc_embedded/runtime/heap.py``), so
+that the TESTER's large heap and its garbage collector stay out of the figures. Each
 process's CPU time (user + system, ``os.times``) over the driving window, divided by the
 control periods in it, is that node's cost per tick: the law, the codec, the syscalls, the
 sleeps and wake-ups, and the two processes' contention for the vCPUs, as in the real run.
 (A lock-step run in one process measured about half of that in the VM: one warm process
-pays neither the wake-ups nor the switches.) Then::
+pays neither the wake-ups nor the switches.) ``drive`` picks the protocol (afc, odrive,
+cia402): a CiA 402 controller (canopen) costs more per tick than the afc one. Then::
 
     K = max(1, max(cost per tick) / (BUDGET x 10 ms)), rounded up to a STEP
 
@@ -24,7 +27,8 @@ ticks 3-4x the mean, and a few of those in a row are the default overrun budget 
 ``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
 measurement is still printed).
 
-Run by hand (needs the SocketCAN channel): ``python -m tests.socketcan.calibrate [vcan0]``.
+Run by hand (needs the SocketCAN channel):
+``python -m tests.socketcan.calibrate [vcan0 [afc|odrive|cia402]]``.
 """
 
 from __future__ import annotations
@@ -35,20 +39,24 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import can
+from can.typechecking import CanFilter
 
 from afc_embedded.config import ControllerConfig
+from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import ScaledClock
 from afc_embedded.runtime.controller_node import CONSUMED as CONTROLLER_CONSUMED
 from afc_embedded.runtime.controller_node import ControllerNode
+from afc_embedded.runtime.heap import prepare_for_realtime
 from afc_embedded.runtime.scheduler import Executor, FixedRateScheduler
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
+from sim_plant.drives import build_plant
 from sim_plant.model import ChairParams
 from sim_plant.node import CONSUMED as PLANT_CONSUMED
-from sim_plant.node import PlantNode
 from sim_plant.scenario import load_scenario
 
 BUDGET = 0.40  # share of one vCPU a node may need
@@ -84,12 +92,14 @@ class Calibration:
     measured_k: float  # before the override
     k: float
     overridden: bool
+    drive: str = "afc"
 
     def line(self) -> str:
         src = f"{ENV}={self.k:g} (measured {self.measured_k:g})" if self.overridden else "chosen"
         return (
-            f"socketcan tier: time scale K = {self.k:g} ({src}): CPU per 10 ms tick here, "
-            f"two node processes in real time at K = {TRIAL_K:g}: controller "
+            f"socketcan tier: time scale K = {self.k:g} ({src}) for the {self.drive} drive: "
+            f"CPU per 10 ms tick here, two node processes in real time at K = {TRIAL_K:g}: "
+            f"controller "
             f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms, worst single activation "
             f"{self.worst_ms:.1f} ms ({self.periods} ticks, {self.wall_s:.1f} s); K >= mean "
             f"cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms) and K >= worst / "
@@ -121,23 +131,27 @@ def _cpu_s() -> float:
     return t.user + t.system
 
 
-def _bus(channel: str, codec: WheelchairCodec, consumed: tuple[str, ...]) -> can.BusABC:
-    return can.Bus(
-        interface="socketcan", channel=channel, can_filters=codec.receive_filters(consumed)
-    )
+def _bus(channel: str, filters: list[CanFilter] | None) -> can.BusABC:
+    return can.Bus(interface="socketcan", channel=channel, can_filters=filters)
 
 
-def _plant_child(channel: str, wfd: int) -> None:
-    """The forked child: the plant for the whole window; writes (cpu s, ticks) to wfd."""
+def _cfg(drive: str) -> ControllerConfig:
+    return replace(MEASUREMENT_CONFIG, drive=replace(MEASUREMENT_CONFIG.drive, kind=drive))
+
+
+def _plant_child(channel: str, drive: str, wfd: int) -> None:
+    """A forked child: the plant (behind ``drive``'s protocol) for the whole window."""
     codec = WheelchairCodec.from_dbc()
-    bus = _bus(channel, codec, PLANT_CONSUMED)
+    # A simulated third-party drive reads its own protocol's ids: no kernel filter then.
+    filters = codec.receive_filters(PLANT_CONSUMED) if drive == "afc" else None
+    bus = _bus(channel, filters)
     params = ChairParams(substep_s=PLANT_SUBSTEP_S)
-    cfg = ControllerConfig()
-    pose = TrajectoryProvider(cfg).default.start_pose
-    plant = PlantNode(bus, codec, params, load_scenario("fault-free").fault_set(params),
-                      initial_pose=pose)  # fmt: skip
+    pose = TrajectoryProvider(ControllerConfig()).default.start_pose
+    faults = load_scenario("fault-free").fault_set(params)
+    plant = build_plant(drive, bus, codec, params, faults, initial_pose=pose)
     clock = ScaledClock(TRIAL_K)
     ex = Executor(clock, [plant.scheduler])
+    prepare_for_realtime().stop()  # as the node process does before its loop
     t0 = clock.now_ns()
     ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
     costs: list[float] = []
@@ -149,59 +163,84 @@ def _plant_child(channel: str, wfd: int) -> None:
     os.write(wfd, json.dumps(out).encode())
 
 
-def measure(channel: str) -> tuple[float, float, float, int, float]:
-    """(controller s, plant s) CPU per period while the chair drives, the worst single
-    activation's CPU s of either node, periods, wall s."""
-    w0 = time.monotonic()
+def _controller_child(channel: str, drive_kind: str, wfd: int) -> None:
+    """A forked child: the controller (and a supervisor that arms it) for the window."""
+    cfg = _cfg(drive_kind)
+    codec = WheelchairCodec.from_dbc()
+    drive = build_drive(cfg, codec)
+    bus = _bus(channel, codec.receive_filters(CONTROLLER_CONSUMED) + drive_filters(drive))
+    sup_codec = WheelchairCodec.from_dbc()
+    sup_bus = _bus(channel, sup_codec.receive_filters(()))
+    clock = ScaledClock(TRIAL_K)
+    ctl = ControllerNode(bus, codec, cfg, clock, TrajectoryProvider(cfg), drive=drive)
+    sup = SupervisorNode(sup_bus, sup_codec, SupervisorScript(ARM_S))
+    ex = Executor(clock, [sup.scheduler, ctl.scheduler])
+    prepare_for_realtime().stop()
+    t0 = clock.now_ns()
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+    costs: list[float] = []
+    _timed(ctl.scheduler, costs)
+    c0, n0 = _cpu_s(), ctl.counters.ticks
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
+    out = {
+        "cpu_s": _cpu_s() - c0,
+        "ticks": ctl.counters.ticks - n0,
+        "max_s": max(costs),
+        "state": f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}",
+    }
+    ctl.shutdown()
+    bus.shutdown()
+    sup.shutdown()
+    sup_bus.shutdown()
+    os.write(wfd, json.dumps(out).encode())
+
+
+def _fork(target: Callable[[str, str, int], None], channel: str, drive: str) -> tuple[int, int]:
+    """Run ``target(channel, drive, wfd)`` in a forked child: (pid, read end of its pipe)."""
     r, w = os.pipe()
     pid = os.fork()
-    if pid == 0:  # the child: the plant; it never returns into the caller's code
+    if pid == 0:  # the child never returns into the caller's code
         code = 1
         try:
             os.close(r)
-            _plant_child(channel, w)
+            target(channel, drive, w)
             code = 0
         finally:
             os._exit(code)
     os.close(w)
-    try:
-        codec = WheelchairCodec.from_dbc()
-        bus = _bus(channel, codec, CONTROLLER_CONSUMED)
-        sup_bus = _bus(channel, WheelchairCodec.from_dbc(), ())
-        clock = ScaledClock(TRIAL_K)
-        ctl = ControllerNode(
-            bus, codec, MEASUREMENT_CONFIG, clock, TrajectoryProvider(MEASUREMENT_CONFIG)
-        )
-        sup = SupervisorNode(sup_bus, WheelchairCodec.from_dbc(), SupervisorScript(ARM_S))
-        ex = Executor(clock, [sup.scheduler, ctl.scheduler])
-        t0 = clock.now_ns()
-        ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
-        costs: list[float] = []
-        _timed(ctl.scheduler, costs)
-        c0, n0 = _cpu_s(), ctl.counters.ticks
-        ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
-        ctl_cpu, ticks = _cpu_s() - c0, ctl.counters.ticks - n0
-        state = f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}"
-        ctl.shutdown()
-        bus.shutdown()
-        sup.shutdown()
-        sup_bus.shutdown()
-        with os.fdopen(r, "rb") as f:
-            child = json.loads(f.read().decode() or "{}")
-    finally:
-        _, status = os.waitpid(pid, 0)
-    if status != 0 or "cpu_s" not in child:
-        raise RuntimeError(f"calibration: the plant process failed (wait status {status})")
-    if state != "RUNNING/NONE":
-        raise RuntimeError(f"calibration: the controller stopped while measured ({state})")
-    n = max(ticks, 1)
-    plant_s = child["cpu_s"] / max(int(child["ticks"]), 1)
-    worst = max([*costs, float(child["max_s"])])
-    return ctl_cpu / n, plant_s, worst, ticks, time.monotonic() - w0
+    return pid, r
 
 
-def calibrate(channel: str) -> Calibration:
-    ctl_s, plant_s, worst_s, n, wall = measure(channel)
+def _result(pid: int, rfd: int, what: str) -> dict[str, Any]:
+    with os.fdopen(rfd, "rb") as f:
+        data = f.read().decode()
+    _, status = os.waitpid(pid, 0)
+    out: dict[str, Any] = json.loads(data or "{}")
+    if status != 0 or "cpu_s" not in out:
+        raise RuntimeError(f"calibration: the {what} process failed (wait status {status})")
+    return out
+
+
+def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, int, float]:
+    """(controller s, plant s) CPU per period while the chair drives, the worst single
+    activation's CPU s of either node, periods, wall s. Each node is its own forked process
+    with its start-up heap frozen, as the node processes are (``runtime/heap.py``): the
+    TESTER's own heap and collector stay out of the figures."""
+    w0 = time.monotonic()
+    plant = _fork(_plant_child, channel, drive)
+    ctl = _fork(_controller_child, channel, drive)
+    c = _result(*ctl, "controller")
+    p = _result(*plant, "plant")
+    if c.get("state") != "RUNNING/NONE":
+        raise RuntimeError(f"calibration: the controller stopped while measured ({c.get('state')})")
+    plant_s = p["cpu_s"] / max(int(p["ticks"]), 1)
+    worst = max(float(c["max_s"]), float(p["max_s"]))
+    ticks = int(c["ticks"])
+    return c["cpu_s"] / max(ticks, 1), plant_s, worst, ticks, time.monotonic() - w0
+
+
+def calibrate(channel: str, drive: str = "afc") -> Calibration:
+    ctl_s, plant_s, worst_s, n, wall = measure(channel, drive)
     measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET))
     override = os.environ.get(ENV)
     k = measured
@@ -210,11 +249,12 @@ def calibrate(channel: str) -> Calibration:
         if not (math.isfinite(k) and k >= 1.0):
             raise ValueError(f"{ENV}={override!r}: expected a number >= 1")
     return Calibration(
-        ctl_s * 1e3, plant_s * 1e3, worst_s * 1e3, n, wall, measured, k, bool(override)
+        ctl_s * 1e3, plant_s * 1e3, worst_s * 1e3, n, wall, measured, k, bool(override), drive
     )
 
 
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    print(calibrate(sys.argv[1] if len(sys.argv) > 1 else "vcan0").line())
+    args = sys.argv[1:]
+    print(calibrate(args[0] if args else "vcan0", args[1] if len(args) > 1 else "afc").line())

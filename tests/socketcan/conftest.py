@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -86,3 +86,21 @@ def time_scale() -> float:
     cal = calibrate(VCAN)
     print(f"\n{cal.line()}", flush=True)
     return cal.k
+
+
+@pytest.fixture(scope="session")
+def drive_time_scale(time_scale: float) -> Callable[[str], float]:
+    """K for one drive kind (odrive, cia402): measured for that kind's nodes, as
+    ``time_scale`` is for the afc drive's, and never below the tier's K. Printed."""
+    from tests.socketcan.calibrate import calibrate
+
+    chosen: dict[str, float] = {}
+
+    def k_for(kind: str) -> float:
+        if kind not in chosen:
+            cal = calibrate(VCAN, kind)
+            print(f"\n{cal.line()}", flush=True)
+            chosen[kind] = cal.k if cal.overridden else max(cal.k, time_scale)
+        return chosen[kind]
+
+    return k_for

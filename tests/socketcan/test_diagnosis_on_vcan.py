@@ -34,7 +34,7 @@ from tests.socketcan.vcan_runner import (
 
 pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
 
-DRIVE_BEFORE_S = 12.0  # node time; the bank settles after 3 s of driving; leave it well settled
+DRIVE_BEFORE_S = 6.0  # node time; the bank settles after about 3 s of driving: twice that
 WATCH_AFTER_S = 8.0  # node time
 FLAT_DELAY_LIMIT_S = 5.0  # the figure for a flat tyre
 

@@ -11,7 +11,8 @@ WATCHDOG_TIMER_EXPIRED, the CiA 402 heartbeat consumer goes to FAULT and sends E
 
 Timing, as in ``test_nodes_on_vcan.py``: every node runs the DEFAULT configuration (no
 ``--config``, the plant's default ``--command-timeout``) at the tier's time scale K
-(``--time-scale K``, K measured in the VM by the session fixture ``time_scale``), so every
+(``--time-scale K``, K measured in the VM for that drive kind's nodes by the session fixture
+``drive_time_scale``, never below the tier's ``time_scale``), so every
 expectation is the documented default stated literally, in node time, times K in wall time:
 drive heartbeat timeout 0.300 s (DRIVE_LOST), drive enable timeout 0.500 s, the simulated
 drive's own watchdog 0.050 s (the plant's default command timeout) checked per 10 ms plant
@@ -211,9 +212,9 @@ def _run(kind: str, out: Path, k: float) -> dict[str, Any]:
 @pytest.mark.timeout(1200)
 @pytest.mark.parametrize("kind", ["odrive", "cia402"])
 def test_drive_kind_on_vcan(
-    kind: str, tmp_path: Path, can_utils_session: None, time_scale: float
+    kind: str, tmp_path: Path, can_utils_session: None, drive_time_scale: Callable[[str], float]
 ) -> None:
-    k = time_scale
+    k = drive_time_scale(kind)
     r = _run(kind, tmp_path / kind, k)
     tails = r["tails"]
     # Before arming: no enable request, the drives say not enabled, the chair stands.

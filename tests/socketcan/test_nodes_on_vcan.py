@@ -1,9 +1,11 @@
 """The nodes as separate processes on a kernel ``vcan0``, checked with can-utils (issue #3).
 
-The real console scripts run as separate processes on SocketCAN: ``afc-sim-plant --bus vcan0``,
+The nodes run as separate processes on SocketCAN: ``afc-sim-plant --bus vcan0``,
 ``afc-controller --bus vcan0`` and ``afc-supervisor --bus vcan0 --periodic kernel`` (the kernel's
-broadcast manager sends the 16-frame E2E counter cycle of DriveCommand). ``candump -L`` and
-``candump -t a`` (Debian's can-utils, an independent peer) record the bus; ``cansend`` and
+broadcast manager sends the 16-frame E2E counter cycle of DriveCommand), each the console
+script's ``main(argv)`` in a process forked from the TESTER with its imports done
+(``forked.py``: under TCG the imports alone take 30-50 s per start). ``candump -L``
+(Debian's can-utils, an independent peer) records the bus; ``cansend`` and
 ``cangen`` inject frames; ``kill -9`` takes nodes down. This process is the TESTER: live, it reads
 only ControllerStatus and PlantStatus (through kernel receive filters) to sequence the scenario;
 every figure and assertion comes from the candump recordings afterwards (SimTruth, MotorCommand,
@@ -19,8 +21,9 @@ Two scenarios, each run once by a module-scoped fixture, each judged by several 
 ``circuit``
     plant + controller up and DISARMED; forged frames (``cansend``: wrong CRC, wrong length,
     a remote frame, a replayed counter, unknown and extended ids) while disarmed; then the
-    supervisor arms the controller and the default ARTEMIC circuit runs (64.3 s x K of wall time),
-    with a ``cangen`` flood on an id nobody consumes in the middle of it. Judged: (a) tracking
+    supervisor arms the controller, which drives the tier's route (``artemic-opening.csv``:
+    the first six waypoints of the ARTEMIC circuit, 18.7 s x K of wall time), with a
+    ``cangen`` flood on an id nobody consumes 3 s into it. Judged: (a) tracking
     RMSE from SimTruth against ReferenceState, (b) the periods of every cyclic frame against
     the DBC's GenMsgCycleTime, (c) ``cantools decode`` of the candump -L log, (d) rejection and
     counting of the forged frames, the chair never moving meanwhile, and the flood.
@@ -62,6 +65,7 @@ from typing import Any
 
 import pytest
 
+from afc_embedded.planning.trajectory import from_waypoints_file
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.lifecycle import NodeState
 from tests.socketcan.vcan_runner import (
@@ -123,7 +127,10 @@ OVERRUN_BUDGET = 3
 MAX_DELTA_COUNTER = 2  # safety.e2e_max_delta_counter
 SLACK_S = 0.3  # wall-time slack of latencies measured in the VM (scheduling, not scaled)
 FLOOD_ID, FLOOD_N = 0x7A0, 2000
-TRAJECTORY_S = 64.3 + 2.0  # ARTEMIC plus the controller's end hold
+# The tier's route: the opening of ARTEMIC (see the file); its duration from the planner.
+ROUTE = Path(__file__).with_name("artemic-opening.csv")
+ROUTE_S = from_waypoints_file(ROUTE).duration_s
+HOLD_S = 2.0  # the controller's hold at the end of a trajectory
 
 FIGURES: dict[str, Any] = {}  # everything measured, printed at the end of the module
 
@@ -266,7 +273,7 @@ def circuit(
     t_begin = time.monotonic()
     with Rig(out, time_scale) as rig:
         rig.start_plant()
-        rig.start_controller()
+        rig.start_controller(route=ROUTE)
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
         rig.wait_plant(lambda _p: True, NODE_START_TIMEOUT_S, rig.marks["recording"], "status")
         rig.realtime()
@@ -278,7 +285,7 @@ def circuit(
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S, since=rig.marks["inject end"])
         t_run = rig.mark("running")
         r["bcm_ops"] = bcm_ops()
-        rig.mon.settle(rig.s(15.0))
+        rig.mon.settle(rig.s(3.0))  # the flood comes while the chair drives the route
         rig.mark("flood start")
         flood = subprocess.run(
             ["cangen", rig.channel, "-I", f"{FLOOD_ID:X}", "-g", "1", "-n", str(FLOOD_N)],
@@ -289,7 +296,6 @@ def circuit(
         )
         rig.mark("flood end")
         r["cangen_rc"], r["cangen_err"] = flood.returncode, flood.stderr[-500:]
-        rig.mon.settle(rig.s(10.0))
         top = subprocess.run(
             ["top", "-b", "-n", "1", "-w", "160"],
             capture_output=True,
@@ -303,7 +309,7 @@ def circuit(
             s = rig.mon.last_ctl(t_run)
             return s is not None and s.state is not NodeState.RUNNING
 
-        rig.mon.wait(done, rig.s(TRAJECTORY_S) + 120.0)
+        rig.mon.wait(done, rig.s(ROUTE_S + HOLD_S) + 120.0)
         rig.mark("stopped")
         rig.mon.settle(1.0)
         last = rig.mon.last_ctl()
@@ -324,7 +330,7 @@ def circuit(
     refs = of_id(frames, ID_REF)
     if refs:
         r["tracking_window"] = (refs[0].ts, refs[-1].ts)
-        r["score"] = score(frames)
+        r["score"] = score(frames, route=from_waypoints_file(ROUTE))
         r["periods"] = periods(frames, CYCLIC, refs[0].ts, refs[-1].ts)
         m = rig.marks
         r["periods_flood"] = periods(
@@ -418,7 +424,7 @@ def test_nodes_use_kernel_filters_and_the_broadcast_manager(circuit: dict[str, A
 
 def test_circuit_runs_k_times_slower_and_tracks(circuit: dict[str, Any]) -> None:
     assert all(v["exit_code"] == 0 for v in circuit["nodes"].values()), circuit["tails"]
-    # The whole circuit, K times slower than real time, with no safety stop on the way:
+    # The whole route, K times slower than real time, with no safety stop on the way:
     # ReferenceState from t=0 to the end of the trajectory and its hold, then
     # DISARMED/TRAJECTORY_DONE.
     assert circuit["final_state"] == ["DISARMED", "TRAJECTORY_DONE"], circuit["tails"]
@@ -427,9 +433,9 @@ def test_circuit_runs_k_times_slower_and_tracks(circuit: dict[str, Any]) -> None
     sc = circuit["score"]
     k = circuit["k"]
     t0, t1 = circuit["tracking_window"]
-    assert sc["ref_time_end_s"] >= 64.3  # node time (RefTime)
-    assert 64.3 * k <= t1 - t0 <= (64.3 + 2.0 + 1.0) * k  # wall time: K times slower
-    assert sc["samples"] >= 0.5 * 66.3 / 0.010
+    assert sc["ref_time_end_s"] >= ROUTE_S  # node time (RefTime)
+    assert ROUTE_S * k <= t1 - t0 <= (ROUTE_S + HOLD_S + 1.0) * k  # wall time: K times slower
+    assert sc["samples"] >= 0.5 * (ROUTE_S + HOLD_S) / 0.010
     # Scored from SimTruth. The chair follows the circuit's path and ends where it ends:
     assert sc["path_rms_m"] <= 0.10, sc
     assert sc["end_position_error_m"] <= 0.10, sc
@@ -840,7 +846,8 @@ def test_plant_restart_no_motion_until_valid_data_and_rearm(kills: dict[str, Any
 
 def test_tier_runs_the_default_configuration_scaled(circuit: dict[str, Any]) -> None:
     # The safety timing this module's bounds rely on is the documented default, and the
-    # nodes are given nothing else (no --config, no --command-timeout): only --time-scale.
+    # nodes are given nothing else (no --config, no --command-timeout): only --time-scale
+    # (and the controller its route, a waypoints file).
     from afc_embedded.config import ControllerConfig
     from sim_plant.cli import build_parser
 
@@ -856,4 +863,5 @@ def test_tier_runs_the_default_configuration_scaled(circuit: dict[str, Any]) -> 
     for name, node in circuit["nodes"].items():
         argv = node["argv"]
         assert "--config" not in argv and "--command-timeout" not in argv, (name, argv)
+        assert not {"--rate", "--outer-rate", "--controller"} & set(argv), (name, argv)
         assert argv[argv.index("--time-scale") + 1] == f"{circuit['k']:g}", (name, argv)

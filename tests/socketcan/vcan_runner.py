@@ -1,8 +1,9 @@
 """Helpers of the socketcan node tier: node processes, can-utils, a bus monitor, log analysis.
 
 Used by ``tests/socketcan/test_nodes_on_vcan.py``. Everything the tests judge comes from the
-bus: the nodes run as their real console scripts (``afc-sim-plant``, ``afc-controller``,
-``afc-supervisor --periodic kernel``) on ``vcan0``, ``candump`` (Debian's can-utils) records
+bus: the nodes run as their console scripts' ``main(argv)`` (``afc-sim-plant``,
+``afc-controller``, ``afc-supervisor --periodic kernel``), each in its own process forked from
+the TESTER (``forked.py``), on ``vcan0``, ``candump`` (Debian's can-utils) records
 the traffic, and the TESTER (this process) reads only ControllerStatus and PlantStatus live,
 through a kernel-filtered python-can socket, to sequence the scenario. Tracking, frame periods
 and stop times are computed afterwards from the candump recordings.
@@ -29,11 +30,13 @@ import can
 import cantools
 from cantools.database.can import Database
 
+from afc_embedded.planning.trajectory import Trajectory
 from afc_embedded.protocol.codec import WheelchairCodec, default_dbc_location
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from afc_embedded.runtime.scorer import TruthScorer
 from tests.cli_helpers import script_argv
 from tests.integration.two_process_runner import _die_with_parent, cpu_seconds, period_stats
+from tests.socketcan.forked import ForkedNode, fork_node
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -144,8 +147,14 @@ def periods(
     return out
 
 
-def score(frames: Sequence[Frame], t0: float = -math.inf, t1: float = math.inf) -> dict[str, Any]:
-    """TruthScorer (SimTruth against ReferenceState) over a recording, in bus order."""
+def score(
+    frames: Sequence[Frame],
+    t0: float = -math.inf,
+    t1: float = math.inf,
+    route: Trajectory | None = None,
+) -> dict[str, Any]:
+    """TruthScorer (SimTruth against ReferenceState) over a recording, in bus order; the
+    cross-track figures against ``route`` (default: the ARTEMIC circuit)."""
     codec = WheelchairCodec.from_dbc()
     wanted = {ID_TRUTH, ID_REF}
     msgs = [
@@ -168,12 +177,12 @@ def score(frames: Sequence[Frame], t0: float = -math.inf, t1: float = math.inf) 
     r["ref_time_end_s"] = scorer.log.t_s[-1] if scorer.log.t_s else None
     if scorer.log.errors:
         r["max_position_error_m"] = max(math.hypot(e[0], e[1]) for e in scorer.log.errors)
-        r.update(path_error(scorer.log.truth))
+        r.update(path_error(scorer.log.truth, route))
     return r
 
 
 def path_error(
-    truth: Sequence[tuple[float, float, float]], name: str = "artemic"
+    truth: Sequence[tuple[float, float, float]], route: Trajectory | None = None
 ) -> dict[str, float]:
     """Cross-track error: distance of each scored SimTruth pose from the circuit's path (the
     planner's trajectory sampled every 5 ms), whatever the time. Unlike the time-synchronous
@@ -182,7 +191,7 @@ def path_error(
 
     from afc_embedded.planning import builtin
 
-    traj = builtin(name)
+    traj = route if route is not None else builtin("artemic")
     ts = np.arange(0.0, traj.duration_s, 0.005)
     path = np.array([(p.x_m, p.y_m) for p in (traj.sample(float(t)).pose for t in ts)])
     pts = np.array([(x, y) for x, y, _ in truth])
@@ -282,7 +291,7 @@ def gap_summary(st: dict[str, Any]) -> str:
 class Proc:
     name: str
     argv: list[str]
-    popen: subprocess.Popen[bytes]
+    popen: subprocess.Popen[bytes] | ForkedNode
     log_path: Path
     log_file: IO[bytes]
     started: float  # time.time()
@@ -329,21 +338,29 @@ class Proc:
         return "\n".join(f"    {ln}" for ln in self.text().splitlines()[-n:])
 
 
-def spawn(name: str, argv: list[str], log_path: Path) -> Proc:
+def spawn(name: str, argv: list[str], log_path: Path, script: str | None = None) -> Proc:
+    """Start ``argv``; a node's console script ``script`` (with ``argv`` = its path and its
+    arguments) is started as its ``main()`` in a forked child of the TESTER instead
+    (``forked.py``: the same code and argv without 30-50 s of imports under TCG)."""
     f = log_path.open("wb")
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("MPLBACKEND", "Agg")
-    # preexec_fn is safe: the TESTER starts no threads. A dying TESTER takes its nodes along.
-    p = subprocess.Popen(
-        argv,
-        stdin=subprocess.DEVNULL,
-        stdout=f,
-        stderr=subprocess.STDOUT,
-        env=env,
-        cwd=str(REPO),
-        preexec_fn=_die_with_parent,  # noqa: PLW1509
-    )
+    p: subprocess.Popen[bytes] | ForkedNode
+    if script is not None:
+        p = fork_node(script, argv[1:], f, REPO, env)
+    else:
+        # preexec_fn is safe: the TESTER starts no threads. A dying TESTER takes its
+        # children along.
+        p = subprocess.Popen(
+            argv,
+            stdin=subprocess.DEVNULL,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            env=env,
+            cwd=str(REPO),
+            preexec_fn=_die_with_parent,  # noqa: PLW1509
+        )
     if name.startswith(("plant", "controller")):
         # The nodes under test get a larger CFS share than the TESTER, candump and pytest in
         # the slow VM (root there; ignored where not permitted).
@@ -509,7 +526,7 @@ class Rig:
         k = self._count.get(name, 0) + 1
         self._count[name] = k
         label = name if k == 1 else f"{name}#{k}"
-        p = spawn(label, [*script_argv(name), *args], self.out / f"{label}.log")
+        p = spawn(label, [*script_argv(name), *args], self.out / f"{label}.log", script=name)
         self.procs.append(p)
         self.mark(f"start {label}")
         return p
@@ -533,11 +550,14 @@ class Rig:
             args += ["--start", ",".join(f"{v:.5f}" for v in start)]
         return self._start("afc-sim-plant", args)
 
-    def start_controller(self, drive: str | None = None) -> Proc:
-        # The default configuration (no configuration file): no widened safety value.
+    def start_controller(self, drive: str | None = None, route: Path | None = None) -> Proc:
+        # The default configuration (no configuration file): no widened safety value. A
+        # route (a waypoints file) replaces the default circuit, nothing else.
         args = ["--bus", self.channel, *self._scale()]
         if drive is not None:
             args += ["--drive", drive]
+        if route is not None:
+            args += ["--trajectory", "waypoints", "--waypoints", str(route)]
         return self._start("afc-controller", args)
 
     def start_supervisor(self) -> Proc:

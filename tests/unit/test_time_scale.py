@@ -162,7 +162,7 @@ def test_controller_warns_and_reports_the_scale(
     assert any("time scale 2.5" in w and "never for a real chair" in w for w in warned), warned
     err = capsys.readouterr().err
     summary = [ln for ln in err.splitlines() if ln.startswith("afc-controller:")][-1]
-    assert summary.endswith("time scale 2.5"), summary
+    assert ", time scale 2.5, " in summary, summary
 
 
 def test_kernel_periodic_drive_command_period_is_stretched() -> None:
