@@ -23,7 +23,9 @@ cia402): a CiA 402 controller (canopen) costs more per tick than the afc one. Th
 so that each node needs at most BUDGET (40 %) of a vCPU, leaving the rest for candump, the
 TESTER and the emulator's own stalls; and K >= worst single activation / 10 ms, so that even
 the slowest activation measured fits in its period (on a busy host the VM makes single
-ticks 3-4x the mean, and a few of those in a row are the default overrun budget of 3).
+ticks 3-4x the mean, and a few of those in a row are the default overrun budget of 3);
+and K >= K_FLOOR (6): the VM's rarer stalls, which a 2 s window does not see (K_FLOOR's
+comment gives the runs it comes from).
 ``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
 measurement is still printed).
 
@@ -64,6 +66,12 @@ STEP = 0.5  # K is rounded up to a multiple of this
 PERIOD_S = 0.010  # the control and plant period (DBC: MotorCommand, WheelEncoders)
 PLANT_SUBSTEP_S = 0.002  # the plant's RK4 sub-step in the tier (afc-sim-plant --substep)
 TRIAL_K = 8.0  # the time scale of the measurement run itself
+# The least K, whatever the measurement says. The VM stalls now and then for longer than a
+# 2 s measurement shows: tier runs with K = 3.5 and K = 5 (both chosen by the two measured
+# terms) stopped on OVERRUN / ENCODER_STALE, i.e. stalls of at least 3 periods, 105 and
+# 150 ms of wall time; every run at K >= 5.5 passed. At K = 6 a stall of 3 x 10 ms x 6 =
+# 180 ms is tolerated by the default budget.
+K_FLOOR = 6.0
 ARM_S, WARMUP_S, DRIVE_S = 0.3, 0.3, 2.0  # node time: arm, settle, then measure
 ENV = "AFC_VCAN_TIME_SCALE"
 _DEFAULTS = ControllerConfig()
@@ -103,7 +111,7 @@ class Calibration:
             f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms, worst single activation "
             f"{self.worst_ms:.1f} ms ({self.periods} ticks, {self.wall_s:.1f} s); K >= mean "
             f"cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms) and K >= worst / "
-            f"{PERIOD_S * 1e3:.0f} ms, in steps of {STEP:g}"
+            f"{PERIOD_S * 1e3:.0f} ms, in steps of {STEP:g}, and K >= {K_FLOOR:g}"
         )
 
 
@@ -136,7 +144,12 @@ def _bus(channel: str, filters: list[CanFilter] | None) -> can.BusABC:
 
 
 def _cfg(drive: str) -> ControllerConfig:
-    return replace(MEASUREMENT_CONFIG, drive=replace(MEASUREMENT_CONFIG.drive, kind=drive))
+    # Lenient drive timeouts too (measurement only): a drive pair that comes up slowly in
+    # the VM must not end the window before it measured anything.
+    lenient = replace(
+        MEASUREMENT_CONFIG.drive, kind=drive, heartbeat_timeout_s=2.0, enable_timeout_s=2.0
+    )
+    return replace(MEASUREMENT_CONFIG, drive=lenient).validate("calibration")
 
 
 def _plant_child(channel: str, drive: str, wfd: int) -> None:
@@ -241,7 +254,7 @@ def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, int,
 
 def calibrate(channel: str, drive: str = "afc") -> Calibration:
     ctl_s, plant_s, worst_s, n, wall = measure(channel, drive)
-    measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET))
+    measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET), K_FLOOR)
     override = os.environ.get(ENV)
     k = measured
     if override:
