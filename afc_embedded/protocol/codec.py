@@ -123,6 +123,7 @@ _E2E_ERROR_CLASSES: frozenset[FrameClass] = frozenset(
     }
 )
 _FROM_E2E: dict[E2EStatus, FrameClass] = {s: FrameClass[s.name] for s in E2EStatus}
+_E2E_SIGNALS = frozenset({E2E_CRC_SIGNAL, E2E_COUNTER_SIGNAL})
 
 
 @dataclass(frozen=True, slots=True)
@@ -512,27 +513,29 @@ class WheelchairCodec:
         if msg is None:
             raise EncodeError(f"unknown message {name!r}")
         values: dict[str, int | float] = {}
+        sig_specs = msg.signals
         for key, value in signals.items():
-            sig = msg.signals.get(key)
+            sig = sig_specs.get(key)
             if sig is None:
                 raise EncodeError(f"{name} has no signal {key!r}")
-            if key in (E2E_CRC_SIGNAL, E2E_COUNTER_SIGNAL):
+            if key in _E2E_SIGNALS:
                 raise EncodeError(f"{name}.{key} is set by the codec, not the caller")
             values[key] = _physical(name, sig, value)
 
-        required = set(msg.plain_signals)
+        required = msg.plain_signals
         if msg.multiplexer is not None and msg.multiplexer in values:
             page = int(values[msg.multiplexer])
             if page not in msg.page_signals:
                 raise EncodeError(f"{name}.{msg.multiplexer} has no page {page}")
-            required |= msg.page_signals[page]
-        for key in msg.defaults.keys() - values.keys():
-            values[key] = msg.defaults[key]
-        missing = sorted(required - values.keys())
-        if missing:
-            raise EncodeError(f"{name}: missing signals {', '.join(missing)}")
-        extra = sorted(values.keys() - required)
-        if extra:
+            required = required | msg.page_signals[page]
+        for key, default in msg.defaults.items():
+            if key not in values:
+                values[key] = default
+        if values.keys() != required:  # the exact complaint only when something is wrong
+            missing = sorted(required - values.keys())
+            if missing:
+                raise EncodeError(f"{name}: missing signals {', '.join(missing)}")
+            extra = sorted(values.keys() - required)
             raise EncodeError(f"{name}: signals not on this page: {', '.join(extra)}")
 
         if msg.protected:
@@ -541,7 +544,12 @@ class WheelchairCodec:
         elif counter is not None:
             raise EncodeError(f"{name} is not E2E-protected; counter= does not apply")
         try:
-            payload = bytearray(msg.dbc.encode(values, scaling=True, padding=False, strict=True))
+            # strict=False: every check cantools' strict mode makes (known and complete
+            # signals, the page's signals, [min, max] with cantools' own tolerance, labels) is
+            # made above with the same rules, once; strict=True would repeat it per frame.
+            payload = FramePayload(
+                msg.dbc.encode(values, scaling=True, padding=False, strict=False)
+            )
         except Exception as exc:  # cantools' EncodeError and ValueError/KeyError variants
             raise EncodeError(f"{name}: {exc}") from exc
         if msg.sender is not None:
@@ -597,8 +605,10 @@ class WheelchairCodec:
         except Exception:
             return self._reject(spec, FrameClass.DECODE_ERROR, ts)
 
-        signals: dict[str, SignalValue] = {}
+        # cantools returns a fresh dict: its values are replaced in place (no second dict).
+        signals = cast(dict[str, SignalValue], raw)
         sig_specs = spec.signals
+        isfinite = math.isfinite
         for key, value in raw.items():
             sig = sig_specs[key]
             if sig.is_integer:
@@ -607,7 +617,7 @@ class WheelchairCodec:
                     return self._reject(spec, FrameClass.DECODE_ERROR, ts)
             else:
                 number = float(value)  # type: ignore[arg-type]
-                if not math.isfinite(number):
+                if not isfinite(number):
                     return self._reject(spec, FrameClass.NOT_FINITE, ts)
             if not sig.decode_lo <= number <= sig.decode_hi:
                 return self._reject(spec, FrameClass.DECODE_ERROR, ts)
@@ -642,16 +652,18 @@ class WheelchairCodec:
 
 def _physical(message: str, sig: _Signal, value: object) -> int | float:
     """Validate one caller value and return the number cantools will encode."""
-    where = f"{message}.{sig.name}"
     number: int | float
-    if isinstance(value, str):
+    kind = type(value)
+    if kind is float or kind is int:  # the common case, first: no isinstance chain
+        number = value  # type: ignore[assignment]
+    elif isinstance(value, str):
         if sig.labels is None:
-            raise EncodeError(f"{where} is not an enum; got label {value!r}")
+            raise EncodeError(f"{message}.{sig.name} is not an enum; got label {value!r}")
         try:
             number = sig.labels[value]
         except KeyError:
             raise EncodeError(
-                f"{where}: unknown label {value!r} (one of {', '.join(sig.labels)})"
+                f"{message}.{sig.name}: unknown label {value!r} (one of {', '.join(sig.labels)})"
             ) from None
     elif isinstance(value, bool):
         number = int(value)
@@ -664,16 +676,34 @@ def _physical(message: str, sig: _Signal, value: object) -> int | float:
             try:
                 number = float(value)  # type: ignore[arg-type]  # numpy floats, Decimal, ...
             except (TypeError, ValueError):
-                raise EncodeError(f"{where}: expected a number, got {value!r}") from None
+                raise EncodeError(
+                    f"{message}.{sig.name}: expected a number, got {value!r}"
+                ) from None
     if isinstance(number, float):
         if not math.isfinite(number):
-            raise EncodeError(f"{where} is not finite: {number}")
+            raise EncodeError(f"{message}.{sig.name} is not finite: {number}")
         if sig.is_integer:
             if not number.is_integer():
-                raise EncodeError(f"{where} takes integers, got {number}")
+                raise EncodeError(f"{message}.{sig.name} takes integers, got {number}")
             number = int(number)
     if sig.choices is not None and sig.is_integer and number not in sig.choices:
-        raise EncodeError(f"{where}: {number} is not one of {sorted(sig.choices)}")
+        raise EncodeError(f"{message}.{sig.name}: {number} is not one of {sorted(sig.choices)}")
     if not sig.encode_lo <= number <= sig.encode_hi:
-        raise EncodeError(f"{where} = {number} out of range [{sig.minimum:g}, {sig.maximum:g}]")
+        raise EncodeError(
+            f"{message}.{sig.name} = {number} out of range [{sig.minimum:g}, {sig.maximum:g}]"
+        )
     return number
+
+
+class FramePayload(bytearray):
+    """An encoded payload: a ``bytearray`` that copies itself directly.
+
+    python-can's ``virtual`` bus deep-copies every frame once per receiving bus; a plain
+    bytearray's deep copy goes through the generic reduce protocol (several microseconds per
+    copy, on every frame of every node). The copy is the same bytes, as a plain bytearray.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: object) -> bytearray:
+        return bytearray(self)
