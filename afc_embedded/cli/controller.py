@@ -12,6 +12,7 @@ from typing import cast
 import can
 
 from afc_embedded import __version__
+from afc_embedded.cli.check_args import CheckRequest, add_check_arguments, check_request
 from afc_embedded.cli.common import (
     EXIT_RUNTIME,
     FrameLog,
@@ -27,6 +28,7 @@ from afc_embedded.drives.base import DriveAdapter
 from afc_embedded.drives.factory import build_drive, drive_filters
 from afc_embedded.errors import AfcError
 from afc_embedded.protocol.codec import WheelchairCodec
+from afc_embedded.runtime.bringup import Verdict
 from afc_embedded.runtime.bus import add_bus_arguments, bus_kwargs, describe, open_bus
 from afc_embedded.runtime.clock import Clock
 from afc_embedded.runtime.controller_node import CONSUMED, ControllerNode
@@ -141,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
         "stream rates against their cycle times, E2E and drive heartbeat state; exit 1 if "
         "any item fails",
     )
+    add_check_arguments(r)  # --jog, --yes: the encoder direction and scale (cli/check_args.py)
     r.add_argument(
         "--sdo-setup",
         action="store_true",
@@ -183,6 +186,8 @@ def config_from_args(args: argparse.Namespace) -> ControllerConfig:
         )
         changes["rates"] = rates
     cfg = replace(cfg, **changes).validate("command line") if changes else cfg.validate()  # type: ignore[arg-type]
+    # --check [S] with --jog/--yes: one CheckRequest in args.check (main passes it to _check).
+    args.check = check_request(args)
     return apply_drive_arguments(cfg, args)
 
 
@@ -285,12 +290,14 @@ def _check(
     codec: WheelchairCodec,
     drive: DriveAdapter,
     clock: Clock,
-    duration_s: float,
+    request: CheckRequest | float,
     stop: StopFlag,
     frame_log: FrameLog | None,
 ) -> int:
     from afc_embedded.runtime.bringup import FrameCounter, report
 
+    req = request if isinstance(request, CheckRequest) else CheckRequest(float(request))
+    duration_s = req.seconds
     counter = FrameCounter()
     logger_tap = node.frame_tap
 
@@ -304,17 +311,56 @@ def _check(
     t0 = clock.now_ns()
     try:
         Executor(clock, [node.scheduler]).run(until_ns=t0 + int(duration_s * 1e9), should_stop=stop)
+        elapsed = (clock.now_ns() - t0) / 1e9
+        verdicts = report(codec, drive, counter, max(elapsed, 1e-3), clock.now_ns())
+        for v in verdicts:
+            print(v.line())
+        if req.jog and not stop():
+            listen_ok = all(v.ok for v in verdicts)
+            verdicts += _jog(node, bus, codec, drive, clock, req, stop, listen_ok)
     finally:
         if frame_log:
             frame_log.close()
         bus.shutdown()
-    elapsed = (clock.now_ns() - t0) / 1e9
-    verdicts = report(codec, drive, counter, max(elapsed, 1e-3), clock.now_ns())
-    for v in verdicts:
-        print(v.line())
     bad = sum(not v.ok for v in verdicts)
     print(f"{PROG} --check: {'all items OK' if not bad else f'{bad} item(s) FAIL'}")
     return 0 if not bad else EXIT_RUNTIME
+
+
+def _jog(
+    node: ControllerNode,
+    bus: can.BusABC,
+    codec: WheelchairCodec,
+    drive: DriveAdapter,
+    clock: Clock,
+    req: CheckRequest,
+    stop: StopFlag,
+    listen_ok: bool,
+) -> list[Verdict]:
+    """The confirmed jog after a clean listen-only report (runtime/jog.py)."""
+    from afc_embedded.cli.check_args import confirm_jog
+    from afc_embedded.runtime.jog import JogCheck, jog_volts_per_radps
+
+    item = "encoder direction and scale (jog)"
+    if not listen_ok:
+        print(f"{PROG} --check: not jogging: fix the FAIL items above first", file=sys.stderr)
+        return [Verdict(item, False, "not jogged: the listen-only report has FAIL items")]
+    if not req.confirmed and not confirm_jog():
+        print(f"{PROG} --check: not jogging (not confirmed)", file=sys.stderr)
+        return [Verdict(item, False, "not jogged: not confirmed")]
+    inner = cast(can.BusABC, getattr(bus, "inner", bus))  # the jog sends: past ListenOnlyBus
+    jog = JogCheck(inner, codec, drive, node.cfg, clock, jog_volts_per_radps(node.cfg), stop)
+    print(f"{PROG} --check: jogging each wheel in turn (Ctrl-C stops)", file=sys.stderr)
+    try:
+        Executor(clock, [jog.scheduler]).run(
+            until_ns=clock.now_ns() + int(30e9), should_stop=lambda: jog.done
+        )
+    finally:
+        jog.shutdown()
+    out = jog.verdicts()
+    for v in out:
+        print(v.line())
+    return out
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -95,6 +95,10 @@ def report(
         else:
             out.append(Verdict(item, True, f"heartbeat, not enabled: {h.state}"))
     out.append(
-        Verdict("encoder direction and scale", True, "not checked here (needs a confirmed jog)")
+        Verdict(
+            "encoder direction and scale",
+            True,
+            "not checked without --jog (wheels lifted, docs/hil.md)",
+        )
     )
     return out
