@@ -32,6 +32,7 @@ from afc_embedded.protocol.e2e import (
     parse_data_id_list,
 )
 from afc_embedded.protocol.errors import DbcError, EncodeError, UnknownMessageError
+from afc_embedded.protocol.packer import FastPacker
 
 __all__ = [
     "ACCEPTED_CLASSES",
@@ -199,6 +200,7 @@ class _Message:
         "frame_id",
         "multiplexer",
         "name",
+        "packer",
         "page_signals",
         "plain_signals",
         "protected",
@@ -219,6 +221,8 @@ class _Message:
         self.name: str = dbc.name
         self.frame_id: int = dbc.frame_id
         self.dbc = dbc
+        # Integer shifts instead of cantools' bitstruct path where exact (packer.py).
+        self.packer: FastPacker | None = FastPacker.build(dbc)
         attributes = dbc.dbc.attributes if dbc.dbc is not None else {}
         self.signals: dict[str, _Signal] = {s.name: _Signal(source, dbc, s) for s in dbc.signals}
         self.multiplexer: str | None = next((s.name for s in dbc.signals if s.is_multiplexer), None)
@@ -547,8 +551,11 @@ class WheelchairCodec:
             # strict=False: every check cantools' strict mode makes (known and complete
             # signals, the page's signals, [min, max] with cantools' own tolerance, labels) is
             # made above with the same rules, once; strict=True would repeat it per frame.
+            packer = msg.packer
             payload = FramePayload(
-                msg.dbc.encode(values, scaling=True, padding=False, strict=False)
+                packer.encode(values)
+                if packer is not None
+                else msg.dbc.encode(values, scaling=True, padding=False, strict=False)
             )
         except Exception as exc:  # cantools' EncodeError and ValueError/KeyError variants
             raise EncodeError(f"{name}: {exc}") from exc
@@ -601,7 +608,12 @@ class WheelchairCodec:
             frame_class = FrameClass.OK
         try:
             # decode_simple: no container branch; data is a bytearray, which cantools reads.
-            raw = spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
+            packer = spec.packer
+            raw = (
+                packer.decode(data)
+                if packer is not None
+                else spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
+            )
         except Exception:
             return self._reject(spec, FrameClass.DECODE_ERROR, ts)
 
