@@ -150,17 +150,13 @@ class JogCheck:
         if run.phase is Phase.DONE:
             return
         self._read(now_ns, run)
-        reason = self._abort_reason(now_ns, run)
-        if reason and run.phase is Phase.PREPARE:
+        reason, brake = self._abort_reason(now_ns, run)
+        if reason and not run.result.abort and run.phase is not Phase.BRAKE:
             run.result.abort = reason
-            self._enter(run, Phase.BRAKE, now_ns)
-        elif reason and run.phase in (Phase.ENABLE, Phase.RUN):
-            run.result.abort = reason
-            self._stop(now_ns, run)
-        elif reason and run.phase is Phase.RAMP and not run.result.abort:
-            run.result.abort = reason
-            if "feedback" in reason or "speed" in reason:  # the ramp needs good feedback
+            if brake or run.phase is Phase.PREPARE:  # the ramp needs trustworthy feedback
                 self._enter(run, Phase.BRAKE, now_ns)
+            elif run.phase is not Phase.RAMP:
+                self._stop(now_ns, run)
         self._advance(now_ns, run)
         self._send(now_ns, run)
 
@@ -202,34 +198,36 @@ class JogCheck:
             run.result.window_rad += rad[run.wheel]
             run.result.window_s += dt
 
-    def _abort_reason(self, now_ns: int, run: _Run) -> str:
+    def _abort_reason(self, now_ns: int, run: _Run) -> tuple[str, bool]:
+        """Why the jog must end now ("" if it need not), and whether at once (BRAKE, no
+        ramp: the feedback a ramp needs cannot be trusted)."""
         if self._should_abort is not None and self._should_abort():
-            return "interrupted"
+            return "interrupted", False
         if self._stop_request:
-            return "stop request on DriveCommand"
+            return "stop request on DriveCommand", False
         if run.phase in (Phase.BRAKE, Phase.PREPARE):
-            return ""
+            return "", False
         fault = self.drive.fault(now_ns, NodeState.RUNNING)
         if fault is not StopReason.NONE:
-            return f"drive {fault.name}"
+            return f"drive {fault.name}", False
         last = self._last_sample_ns if self._last_sample_ns is not None else self._t0_ns
         feedback_due = run.phase is not Phase.ENABLE or self.drive.kind == "afc"
         if feedback_due and now_ns - last > self._stale_ns:
-            return f"no wheel feedback for {self.cfg.safety.encoder_timeout_s:g} s"
+            return f"no wheel feedback for {self.cfg.safety.encoder_timeout_s:g} s", True
         fast = max(abs(w) for w in self._wheel_radps)
         if fast > OVERSPEED_RADPS:
-            return f"wheel speed {fast:.2f} rad/s over {OVERSPEED_RADPS:g}"
+            return f"wheel speed {fast:.2f} rad/s over {OVERSPEED_RADPS:g}", True
         far = max(abs(t) for t in run.travel)
         if far > MAX_TRAVEL_RAD:
-            return f"wheel turned {far:.2f} rad, over {MAX_TRAVEL_RAD:g}"
-        return ""
+            return f"wheel turned {far:.2f} rad, over {MAX_TRAVEL_RAD:g}", False
+        return "", False
 
     def _enter(self, run: _Run, phase: Phase, now_ns: int) -> None:
         run.phase, run.since_ns = phase, now_ns
 
     def _stop(self, now_ns: int, run: _Run) -> None:
         fresh = self._last_sample_ns is not None and now_ns - self._last_sample_ns <= self._stale_ns
-        if not fresh or "speed" in run.result.abort:
+        if not fresh:
             self._enter(run, Phase.BRAKE, now_ns)
             return
         s, g = self.cfg.safety, self.cfg.geometry
