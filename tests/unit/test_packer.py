@@ -11,6 +11,7 @@ from afc_embedded.protocol.codec import WheelchairCodec, default_dbc_location
 from afc_embedded.protocol.packer import FastPacker
 
 DB = cantools.database.load_file(default_dbc_location())
+assert isinstance(DB, cantools.database.can.Database)
 PACKED = [m for m in DB.messages if FastPacker.build(m) is not None]
 
 
@@ -30,6 +31,7 @@ def _random_values(msg: cantools.database.can.Message, rng: random.Random) -> di
         if conv.choices:
             out[s.name] = rng.choice(sorted(int(k) for k in conv.choices))
             continue
+        assert s.minimum is not None and s.maximum is not None
         lo, hi = float(s.minimum), float(s.maximum)
         pick = rng.random()
         v = lo if pick < 0.1 else hi if pick < 0.2 else rng.uniform(lo, hi)
