@@ -17,6 +17,7 @@ rate^2 plus the rate's own change), so its speed never exceeds the planned maxim
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -74,21 +75,51 @@ def resume_clock(traj: Trajectory, pose: Pose, accel_mps2: float) -> ReferenceCl
     return ReferenceClock(tau0, max(v / accel_mps2, 1e-3))
 
 
+@dataclass(frozen=True, slots=True)
+class SearchTable:
+    """The reference table ``nearest_ahead`` searches: times, positions and the heading's
+    cosine and sine, computed once per trajectory (ARTEMIC's table has 64 thousand rows:
+    copying and taking the trigonometry of it on every re-arm cost 5-10 ms on a PC, which
+    is the arming tick's whole period, and 10-20 times that on a slow board)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    cos_phi: np.ndarray
+    sin_phi: np.ndarray
+
+
+_TABLES: weakref.WeakKeyDictionary[Trajectory, SearchTable] = weakref.WeakKeyDictionary()
+
+
+def search_table(traj: Trajectory) -> SearchTable:
+    """``traj``'s search table (built on first use; call it when the trajectory is loaded,
+    so that no control tick pays for it)."""
+    tab = _TABLES.get(traj)
+    if tab is None:
+        arr = traj.as_arrays()
+        tab = SearchTable(arr.t, arr.x, arr.y, np.cos(arr.phi), np.sin(arr.phi))
+        _TABLES[traj] = tab
+    return tab
+
+
 def nearest_ahead(traj: Trajectory, pose: Pose) -> float:
     """Reference time of the point nearest to ``pose`` among those facing the chair's way,
     moved forward until the point is not behind the chair (along the reference heading)."""
-    arr = traj.as_arrays()
-    dx = arr.x - pose.x_m
-    dy = arr.y - pose.y_m
+    tab = search_table(traj)
+    dx = tab.x - pose.x_m
+    dy = tab.y - pose.y_m
     d2 = dx * dx + dy * dy
     # Points whose heading is within 90 degrees of the chair's: the chair can join them
-    # without turning round (else any point: the nearest overall).
-    facing = np.cos(arr.phi - pose.phi_rad) > 0.0
+    # without turning round (else any point: the nearest overall). cos(phi - phi_chair) by
+    # the angle-difference identity, on the table's stored cosines and sines.
+    facing = tab.cos_phi * math.cos(pose.phi_rad) + tab.sin_phi * math.sin(pose.phi_rad) > 0.0
     cand = np.where(facing, d2, np.inf) if facing.any() else d2
     i = int(np.argmin(cand))
-    # Ahead: the reference point's position relative to the chair, along its heading, >= 0.
-    along = dx * np.cos(arr.phi) + dy * np.sin(arr.phi)
-    n = len(arr.t)
-    while i < n - 1 and along[i] < 0.0:
-        i += 1
-    return float(arr.t[i])
+    # Ahead: the reference point's position relative to the chair, along its heading, >= 0:
+    # the first such point from i on (the last point if none is).
+    along = dx[i:] * tab.cos_phi[i:] + dy[i:] * tab.sin_phi[i:]
+    ahead = np.flatnonzero(along >= 0.0)
+    n = len(tab.t)
+    i = i + int(ahead[0]) if ahead.size else n - 1
+    return float(tab.t[i])
