@@ -14,8 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import can
-
 from afc_embedded.config import ControllerConfig
 from afc_embedded.drives.factory import build_drive
 from afc_embedded.protocol.codec import WheelchairCodec
@@ -29,6 +27,7 @@ from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.diagnosis_score import diagnosis_report
 from sim_plant.drives import build_plant
+from sim_plant.fast_virtual import FastVirtualBus
 from sim_plant.node import PlantNode
 from sim_plant.recording import BusRecorder
 from sim_plant.scenario import load_scenario
@@ -76,7 +75,7 @@ class ClosedLoop:
         self.clock: Clock = MonotonicClock() if opts.realtime else SimulatedClock()
         ch = channel or f"afc-loop-{os.getpid()}-{next(_channels)}"
         self.buses = [
-            can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for _ in range(4)
+            FastVirtualBus(channel=ch, receive_own_messages=False) for _ in range(4)
         ]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
         drive = opts.controller.drive

@@ -9,7 +9,6 @@ The format follows the file's suffix, as in ``can.Logger``: ``.blf`` (compact, b
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import can
@@ -39,9 +38,14 @@ class BusRecorder:
         self._closed = False
 
     def tap(self, msg: can.Message) -> None:
-        m = copy.copy(msg)  # the node may still use its own message object
-        m.timestamp = self._clock.now_ns() / 1e9
-        self._logger.on_message_received(m)
+        # The writer packs the frame at once, so the node's own object is stamped for the
+        # call and given its timestamp back (cheaper than a copy of every frame).
+        kept = msg.timestamp
+        msg.timestamp = self._clock.now_ns() / 1e9
+        try:
+            self._logger.on_message_received(msg)
+        finally:
+            msg.timestamp = kept
         self.frames += 1
 
     def close(self) -> None:

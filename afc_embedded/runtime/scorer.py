@@ -18,6 +18,9 @@ from afc_embedded.control.types import Pose
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.scheduler import FixedRateScheduler, PeriodicTask
 
+#: The messages the scorer reads; it never decodes another.
+SCORED = ("SimTruth", "ReferenceState", "ControllerStatus")
+
 
 @dataclass
 class TrackingLog:
@@ -59,6 +62,8 @@ class TruthScorer:
         self.truth: Pose | None = None
         self.frames_received = 0
         self.controller_states: list[tuple[float, int, int]] = []
+        # Only what it scores is decoded: the rest of the bus is skipped by id, as nodes do.
+        self._foreign = codec.foreign_ids(SCORED)
         period = int(codec.cycle_time_s("SimTruth") * 1e9)
         self.scheduler = FixedRateScheduler("scorer", [PeriodicTask("score", period, self.poll)])
 
@@ -68,6 +73,8 @@ class TruthScorer:
             if msg is None:
                 return
             self.frames_received += 1
+            if msg.arbitration_id in self._foreign and not msg.is_error_frame:
+                continue
             d = self.codec.decode(msg)
             if not d.accepted:
                 continue

@@ -102,7 +102,9 @@ def run_one(spec: RunSpec) -> Result:
         )
     )
     try:
+        c0 = time.process_time()
         res = loop.run()
+        cpu_s = time.process_time() - c0
         report = res.report
         lg = loop.scorer.log
         out: Result = {
@@ -115,6 +117,8 @@ def run_one(spec: RunSpec) -> Result:
             "rmse_position_m": report["rmse_position_m"],
             "duration_s": report["duration_s"],
             "wall_time_s": report["wall_time_s"],
+            # The worker's CPU time for the run: a figure the machine's load barely moves.
+            "cpu_time_s": cpu_s,
             "samples_scored": report["samples_scored"],
             "final_state": report["final_state"],
             "stop_reason": report["stop_reason"],
@@ -166,7 +170,11 @@ class PoolRun:
 
     def timing(self) -> dict[str, float | int]:
         runs = [r["wall_time_s"] for r in self.results]
+        cpu = sum(r.get("cpu_time_s", math.nan) for r in self.results)
         return {
+            "cpu_s": cpu,
+            # Wall over the ideal (CPU time spread over the workers): 1.0 on an idle machine.
+            "wall_to_cpu_per_worker": self.wall_s / (cpu / self.workers) if cpu > 0 else math.nan,
             "runs": len(self.results),
             "workers": self.workers,
             "wall_s": self.wall_s,
@@ -186,6 +194,9 @@ def _local(specs: Sequence[RunSpec], jobs: int) -> Iterator[tuple[int, Result]]:
         for i, s in enumerate(specs):
             yield i, run_one(s)
         return
+    # Imported once here, so forked workers inherit it instead of each importing it again.
+    import sim_plant.harness  # noqa: F401
+
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(run_one, s): i for i, s in enumerate(specs)}
         try:

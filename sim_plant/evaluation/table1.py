@@ -234,7 +234,9 @@ def format_timing(run: PoolRun, n_controllers: int) -> str:
         f"{t['runs']} runs on {t['workers']} worker(s) in {t['wall_s']:.1f} s wall: "
         f"{t['simulated_s']:.0f} s simulated, simulated-to-wall ratio {t['sim_to_wall']:.1f} "
         f"(load average {load:.1f} on {os.cpu_count()} cores at the end)",
-        f"one run takes {per_run:.2f} s wall on average (max {t['run_wall_max_s']:.2f} s)",
+        f"one run takes {per_run:.2f} s wall on average (max {t['run_wall_max_s']:.2f} s); "
+        f"the runs took {t['cpu_s']:.1f} s CPU, so the wall time is "
+        f"{t['wall_to_cpu_per_worker']:.2f} x the CPU time per worker (1.0 on an idle machine)",
     ]
     if n_controllers < 4:
         lines.append(

@@ -1,0 +1,142 @@
+"""FastVirtualBus hands each receiver what python-can's VirtualBus would, only cheaper;
+BusRecorder's tap leaves the node's frame as it was."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import can
+import pytest
+
+from afc_embedded.runtime.clock import SimulatedClock
+from sim_plant.fast_virtual import FastVirtualBus
+from sim_plant.recording import BusRecorder
+
+_n = itertools.count()
+
+SLOTS = (
+    "arbitration_id",
+    "is_extended_id",
+    "is_remote_frame",
+    "is_error_frame",
+    "channel",
+    "dlc",
+    "data",
+    "is_fd",
+    "is_rx",
+    "bitrate_switch",
+    "error_state_indicator",
+)
+
+
+def _channel() -> str:
+    return f"fast-virtual-{os.getpid()}-{next(_n)}"
+
+
+def _received(sender_cls: type[can.BusABC], msg: can.Message) -> can.Message:
+    ch = _channel()
+    tx = sender_cls(channel=ch, receive_own_messages=False)
+    rx = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    try:
+        tx.send(msg)
+        got = rx.recv(timeout=1.0)
+        assert got is not None
+        return got
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+
+
+@pytest.mark.parametrize(
+    "msg",
+    [
+        can.Message(arbitration_id=0x123, is_extended_id=False, data=[1, 2, 3, 4, 5, 6, 7, 8]),
+        can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, dlc=2, data=[9, 10]),
+        can.Message(arbitration_id=0x7FF, is_extended_id=False, is_remote_frame=True, dlc=0),
+        can.Message(
+            arbitration_id=0x10,
+            is_fd=True,
+            bitrate_switch=True,
+            error_state_indicator=True,
+            is_extended_id=False,
+            data=bytes(range(12)),
+        ),
+    ],
+)
+def test_receiver_copy_matches_python_cans_virtual_bus(msg: can.Message) -> None:
+    theirs = _received(can.interfaces.virtual.VirtualBus, msg)
+    ours = _received(FastVirtualBus, msg)
+    for slot in SLOTS:
+        a, b = getattr(theirs, slot), getattr(ours, slot)
+        if slot == "channel":  # each run has its own channel name
+            assert isinstance(b, str) and b.startswith("fast-virtual-")
+        else:
+            assert a == b, slot
+    assert type(ours.data) is type(theirs.data)
+    assert ours.is_rx is True
+
+
+def test_receivers_get_their_own_copy_of_the_data() -> None:
+    ch = _channel()
+    tx = FastVirtualBus(channel=ch, receive_own_messages=False)
+    rx1 = FastVirtualBus(channel=ch, receive_own_messages=False)
+    rx2 = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    try:
+        msg = can.Message(arbitration_id=0x42, is_extended_id=False, data=[1, 2])
+        tx.send(msg)
+        msg.data[0] = 99  # the sender reuses its frame
+        a, b = rx1.recv(timeout=0.0), rx2.recv(timeout=1.0)
+        assert a is not None and b is not None
+        assert a is not b and a.data is not b.data
+        assert list(a.data) == [1, 2] and list(b.data) == [1, 2]
+        a.data[1] = 77
+        assert list(b.data) == [1, 2]
+        assert tx.recv(timeout=0.0) is None  # not its own frame
+    finally:
+        for bus in (tx, rx1, rx2):
+            bus.shutdown()
+
+
+def test_plain_virtual_bus_on_the_same_channel_reaches_it() -> None:
+    ch = _channel()
+    fast = FastVirtualBus(channel=ch, receive_own_messages=False)
+    plain = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    try:
+        assert fast.recv(timeout=0.0) is None
+        plain.send(can.Message(arbitration_id=0x55, is_extended_id=False, data=[5]))
+        got = fast.recv(timeout=0.0)
+        assert got is not None and got.arbitration_id == 0x55 and list(got.data) == [5]
+        assert fast.recv(timeout=0.0) is None
+    finally:
+        fast.shutdown()
+        plain.shutdown()
+
+
+def test_closed_bus_refuses_send_and_receive() -> None:
+    bus = FastVirtualBus(channel=_channel(), receive_own_messages=False)
+    bus.shutdown()
+    with pytest.raises(can.CanOperationError):
+        bus.send(can.Message(arbitration_id=1, is_extended_id=False))
+    with pytest.raises(can.CanOperationError):
+        bus.recv(timeout=0.0)
+
+
+def test_recorder_tap_stamps_the_log_and_gives_the_frame_back(tmp_path: Path) -> None:
+    clock = SimulatedClock(start_ns=2_500_000_000)  # 2.5 s of simulated time
+    rec = BusRecorder(tmp_path / "run.blf", clock)
+    msg = can.Message(
+        timestamp=123.0, arbitration_id=0x321, is_extended_id=False, data=[7, 8], is_rx=True
+    )
+    rec.tap(msg)
+    clock.advance(750_000_000)
+    rec.tap(msg)
+    rec.close()
+    assert msg.timestamp == 123.0
+    assert list(msg.data) == [7, 8]
+    logged = list(can.LogReader(str(tmp_path / "run.blf")))
+    assert [m.arbitration_id for m in logged] == [0x321, 0x321]
+    assert all(list(m.data) == [7, 8] for m in logged)
+    # The log's time axis is the simulated clock's, not the frame's own timestamp.
+    assert logged[1].timestamp - logged[0].timestamp == pytest.approx(0.75, abs=1e-6)
