@@ -74,9 +74,7 @@ class ClosedLoop:
         self.scenario = scenario
         self.clock: Clock = MonotonicClock() if opts.realtime else SimulatedClock()
         ch = channel or f"afc-loop-{os.getpid()}-{next(_channels)}"
-        self.buses = [
-            FastVirtualBus(channel=ch, receive_own_messages=False) for _ in range(4)
-        ]
+        self.buses = [FastVirtualBus(channel=ch, receive_own_messages=False) for _ in range(4)]
         seed = opts.seed if opts.seed else (scenario.seed or 0)
         drive = opts.controller.drive
         chair = scenario.chair_params(opts.plant_params)  # the scenario's true geometry
