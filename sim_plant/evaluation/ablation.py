@@ -17,6 +17,7 @@ from afc_embedded.errors import ConfigError
 from sim_plant.evaluation import paper
 from sim_plant.evaluation.common import add_pool_options, fmt, out_dir, write_json
 from sim_plant.evaluation.controllers import UnavailableError, build_config
+from sim_plant.evaluation.docblock import replace_block
 from sim_plant.evaluation.runs import ERRORS, RunSpec, run_specs, versions
 from sim_plant.evaluation.stats import rank
 
@@ -34,8 +35,15 @@ default configuration of the antifragile controller):
                              (the conventional PID inner loop instead)
   no-curvature-regime        [antifragile] curvature_regime = false
                              (no curvature-aware gain scheduling)
-Writes ablation.md and ablation.json.
+Writes ablation.md and ablation.json. With --doc PAGE it also writes the table into the
+page's generated block "ablation" (docs/controllers/antifragile.md has one; afc-eval
+report fills it), with this command named above it:
+  afc-eval ablation --out results/ --doc docs/controllers/antifragile.md
 """
+
+#: The generated block of a Markdown page that --doc (and afc-eval report) fills.
+DOC_BLOCK = "ablation"
+COMMAND = "afc-eval ablation --out DIR"
 
 #: Variant name -> configuration overrides. The one place that names the switches.
 ABLATIONS: dict[str, Mapping[str, Any]] = {
@@ -142,8 +150,25 @@ def add_parser(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--doc",
+        metavar="PAGE",
+        help=f"also write the table into PAGE's generated block {DOC_BLOCK!r} "
+        "(e.g. docs/controllers/antifragile.md)",
+    )
     add_pool_options(p)
     p.set_defaults(func=main)
+
+
+def write_doc(page: str | Path, data: dict[str, Any], command: str = COMMAND) -> None:
+    """The ablation table, with its conditions, into ``page``'s generated block."""
+    body = (
+        "ANTIFRAGILE on the whole node code in lock-step, the paper's conditions (no fault "
+        f"compensation), seed 0, {data['timing']['runs']} runs; RMSE against the plant's "
+        "ground truth (m, m, rad); rank: the order of the mean over the five scenarios, "
+        "1 = best.\n\n" + data["text"]
+    )
+    replace_block(page, DOC_BLOCK, command, body)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -152,4 +177,7 @@ def main(args: argparse.Namespace) -> int:
     data = run_ablation(out, args.duration, args.jobs, progress=not args.no_progress)
     print(data["text"])
     print(f"wrote {out / 'ablation.md'}, {out / 'ablation.json'}")
+    if args.doc:
+        write_doc(args.doc, data, "afc-eval " + " ".join(args.argv))
+        print(f"wrote the {DOC_BLOCK!r} block of {args.doc}")
     return 0

@@ -13,7 +13,7 @@ import shutil
 from typing import Any
 
 from sim_plant.evaluation import paper
-from sim_plant.evaluation.ablation import ABLATIONS, run_ablation, switch_names
+from sim_plant.evaluation.ablation import ABLATIONS, run_ablation, switch_names, write_doc
 from sim_plant.evaluation.cascade import run_cascade
 from sim_plant.evaluation.common import fmt, out_dir, positive_int
 from sim_plant.evaluation.controllers import (
@@ -30,7 +30,9 @@ from sim_plant.evaluation.table1 import run_table1
 HELP = "regenerate docs/results.md: every table and plot, compared with the paper"
 EPILOG = """\
 examples:
-  afc-eval report --out docs/            writes docs/results.md and docs/results/*.png
+  afc-eval report --out docs/            writes docs/results.md and docs/results/*.png,
+                                         and the ablation block of
+                                         docs/controllers/antifragile.md
   afc-eval report --out /tmp/r --seeds 3 --work /tmp/r-work
 
 The raw outputs (logs, JSON, results.jsonl) go to --work (default: afc-eval-work/ in the
@@ -207,6 +209,9 @@ def main(args: argparse.Namespace) -> int:
     try:
         abl = run_ablation(work / "ablation", jobs=args.jobs, progress=progress)
         abl_text = abl["text"]
+        page = docs / "controllers" / "antifragile.md"
+        if page.is_file():  # the ANTIFRAGILE page's ablation table, from the same runs
+            write_doc(page, abl, f"{cmd} (its ablation step: afc-eval ablation --out DIR)")
     except UnavailableError as e:
         abl_text = f"Not run: {e}."
     grid = Grid(
