@@ -31,7 +31,7 @@ default configuration of the antifragile controller):
   full                       (none)
   no-variable-structure      [antifragile] variable_structure = false
                              (a plain kinematic tracking law instead of the sliding surfaces)
-  no-singular-perturbation   [antifragile] singular_perturbation = false
+  no-singular-perturbation   [antifragile] singular_perturbation_pid = false
                              (the conventional PID inner loop instead)
   no-curvature-regime        [antifragile] curvature_regime = false
                              (no curvature-aware gain scheduling)
