@@ -140,3 +140,51 @@ def test_recorder_tap_stamps_the_log_and_gives_the_frame_back(tmp_path: Path) ->
     assert all(list(m.data) == [7, 8] for m in logged)
     # The log's time axis is the simulated clock's, not the frame's own timestamp.
     assert logged[1].timestamp - logged[0].timestamp == pytest.approx(0.75, abs=1e-6)
+
+
+def _reads_with_filter(cls: type[can.BusABC]) -> list[int | None]:
+    ch = _channel()
+    tx = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    rx = cls(
+        channel=ch,
+        receive_own_messages=False,
+        can_filters=[{"can_id": 0x20, "can_mask": 0x7FF, "extended": False}],
+    )
+    try:
+        for i in (0x10, 0x20, 0x20):
+            tx.send(can.Message(arbitration_id=i, is_extended_id=False, data=[i]))
+        out: list[int | None] = []
+        for _ in range(4):
+            m = rx.recv(timeout=0.0)
+            out.append(None if m is None else m.arbitration_id)
+        return out
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+
+
+def test_timeout_zero_read_with_filters_is_python_cans() -> None:
+    # A non-matching frame ends a timeout=0 read with None and is consumed, as in BusABC.
+    theirs = _reads_with_filter(can.interfaces.virtual.VirtualBus)
+    assert theirs == [None, 0x20, 0x20, None]
+    assert _reads_with_filter(FastVirtualBus) == theirs
+
+
+def test_blocking_read_waits_for_a_frame_from_another_thread() -> None:
+    import threading
+
+    ch = _channel()
+    rx = FastVirtualBus(channel=ch, receive_own_messages=False)
+    tx = FastVirtualBus(channel=ch, receive_own_messages=False)
+    try:
+        t = threading.Timer(
+            0.05, tx.send, [can.Message(arbitration_id=7, is_extended_id=False, data=[1])]
+        )
+        t.start()
+        m = rx.recv(timeout=5.0)
+        t.join()
+        assert m is not None and m.arbitration_id == 7
+        assert rx.recv(timeout=0.01) is None
+    finally:
+        rx.shutdown()
+        tx.shutdown()
