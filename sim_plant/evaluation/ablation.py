@@ -89,6 +89,7 @@ def run_ablation(
     ablations: Mapping[str, Mapping[str, Any]] = ABLATIONS,
 ) -> dict[str, Any]:
     check_switches(ablations)
+    out.mkdir(parents=True, exist_ok=True)
     specs = [
         RunSpec("antifragile", sc, 0, ov, duration_s, tag=name)
         for name, ov in ablations.items()
