@@ -53,7 +53,14 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="docs directory (results.md)")
     p.add_argument("--work", default="afc-eval-work", metavar="DIR", help="raw outputs")
-    p.add_argument("--seeds", type=positive_int, default=2, metavar="N", help="table1 seeds")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="table1 seeds (default 1, as docs/results.md; N adds the mean and the 95 %% "
+        "interval over seeds 0..N-1)",
+    )
     p.add_argument("-j", "--jobs", type=positive_int, help="local pool size (default: all)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
