@@ -47,6 +47,10 @@ def main() -> None:
         f"({t['runs']} runs on {t['workers']} workers, recorded), sim-to-wall "
         f"{t['sim_to_wall']:.1f}"
     )
+    print(
+        f"the runs' CPU time {t['cpu_s']:.1f} s ({t['cpu_s'] / t['runs']:.2f} s per run); "
+        f"wall / (CPU per worker) = {t['wall_to_cpu_per_worker']:.2f} (1.0 on an idle machine)"
+    )
     print(data["timing_text"].splitlines()[-1])
     print(f"load average after: {os.getloadavg()[0]:.1f}")
 
