@@ -38,7 +38,9 @@ def _old_tap(self: recording.BusRecorder, msg: can.Message) -> None:
     self.frames += 1
 
 
-def _old_init(self: scorer.TruthScorer, bus: can.BusABC, codec: Any) -> None:
+def _old_init(
+    self: scorer.TruthScorer, bus: can.BusABC, codec: Any, *, scored_only: bool = False
+) -> None:
     _NEW_INIT(self, bus, codec)
     self._foreign = frozenset()  # decode every frame, as before
 

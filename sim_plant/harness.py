@@ -101,7 +101,7 @@ class ClosedLoop:
             provider,
             drive=build_drive(opts.controller, codecs[2]),
         )
-        self.scorer = TruthScorer(self.buses[3], codecs[3])
+        self.scorer = TruthScorer(self.buses[3], codecs[3], scored_only=True)
         self.truth = TruthMonitor(self.plant, self.controller)
         # Order matters in lock-step at equal deadlines: the plant publishes, the supervisor
         # speaks, the controller reads both and commands, the scorer sees all of this tick.

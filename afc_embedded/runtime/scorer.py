@@ -55,15 +55,19 @@ class TrackingLog:
 class TruthScorer:
     """Listens only; never sends. Keeps every paired sample for the report and the plot."""
 
-    def __init__(self, bus: can.BusABC, codec: WheelchairCodec) -> None:
+    def __init__(
+        self, bus: can.BusABC, codec: WheelchairCodec, *, scored_only: bool = False
+    ) -> None:
         self.bus = bus
         self.codec = codec
         self.log = TrackingLog()
         self.truth: Pose | None = None
         self.frames_received = 0
         self.controller_states: list[tuple[float, int, int]] = []
-        # Only what it scores is decoded: the rest of the bus is skipped by id, as nodes do.
-        self._foreign = codec.foreign_ids(SCORED)
+        # By default every frame is decoded, so the codec's E2E counts cover the whole bus
+        # (a TESTER checks them). ``scored_only`` skips the rest by id, as nodes do: the
+        # in-process closed loop, whose E2E figures come from the nodes' own codecs.
+        self._foreign = codec.foreign_ids(SCORED) if scored_only else frozenset()
         period = int(codec.cycle_time_s("SimTruth") * 1e9)
         self.scheduler = FixedRateScheduler("scorer", [PeriodicTask("score", period, self.poll)])
 
