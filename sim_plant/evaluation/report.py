@@ -13,7 +13,7 @@ import shutil
 from typing import Any
 
 from sim_plant.evaluation import paper
-from sim_plant.evaluation.ablation import ABLATIONS, run_ablation, switch_names
+from sim_plant.evaluation.ablation import ABLATIONS, run_ablation, switch_names, write_doc
 from sim_plant.evaluation.cascade import run_cascade
 from sim_plant.evaluation.common import fmt, out_dir, positive_int
 from sim_plant.evaluation.controllers import (
@@ -30,7 +30,9 @@ from sim_plant.evaluation.table1 import run_table1
 HELP = "regenerate docs/results.md: every table and plot, compared with the paper"
 EPILOG = """\
 examples:
-  afc-eval report --out docs/            writes docs/results.md and docs/results/*.png
+  afc-eval report --out docs/            writes docs/results.md and docs/results/*.png,
+                                         and the ablation block of
+                                         docs/controllers/antifragile.md
   afc-eval report --out /tmp/r --seeds 3 --work /tmp/r-work
 
 The raw outputs (logs, JSON, results.jsonl) go to --work (default: afc-eval-work/ in the
@@ -51,7 +53,14 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="docs directory (results.md)")
     p.add_argument("--work", default="afc-eval-work", metavar="DIR", help="raw outputs")
-    p.add_argument("--seeds", type=positive_int, default=2, metavar="N", help="table1 seeds")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="table1 seeds (default 1, as docs/results.md; N adds the mean and the 95 %% "
+        "interval over seeds 0..N-1)",
+    )
     p.add_argument("-j", "--jobs", type=positive_int, help="local pool size (default: all)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -207,6 +216,9 @@ def main(args: argparse.Namespace) -> int:
     try:
         abl = run_ablation(work / "ablation", jobs=args.jobs, progress=progress)
         abl_text = abl["text"]
+        page = docs / "controllers" / "antifragile.md"
+        if page.is_file():  # the ANTIFRAGILE page's ablation table, from the same runs
+            write_doc(page, abl, f"{cmd} (its ablation step: afc-eval ablation --out DIR)")
     except UnavailableError as e:
         abl_text = f"Not run: {e}."
     grid = Grid(
