@@ -69,6 +69,7 @@ class SafetyConfig:
     effort_volts: float = 12.0
     stall_speed_radps: float = 0.2
     effort_persist_s: float = 0.20
+    effort_speed_radps: float = 0.5  # velocity drives: a large wheel-speed target (rad/s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +133,7 @@ class ControllerConfig:
         _positive(where, "safety.effort_volts", s.effort_volts, hi=24.0)
         _positive(where, "safety.stall_speed_radps", s.stall_speed_radps, hi=10.0)
         _positive(where, "safety.effort_persist_s", s.effort_persist_s, hi=0.5)
+        _positive(where, "safety.effort_speed_radps", s.effort_speed_radps, hi=10.0)
         if not isinstance(s.e2e_max_delta_counter, int) or not 1 <= s.e2e_max_delta_counter <= 14:
             raise ConfigError(
                 f"{where}: safety.e2e_max_delta_counter: expected an integer in 1..14, "

@@ -159,6 +159,8 @@ class ControllerNode:
             s.effort_volts,
             s.stall_speed_radps,
             s.effort_persist_s,
+            s.effort_speed_radps,  # a velocity drive is sent wheel-speed targets, not volts
+            self.drive_if.velocity_setpoints,
         )
         self._plaus = PlausibilityState()
         self.last_reference: ReferenceSample | None = None

@@ -15,9 +15,13 @@ against three independent witnesses before the node acts on it:
    The tolerance is wider than what a flat tyre, a bump or wheel slip explains (those
    change the rolling radius by up to 13 %, about 0.1 rad/s of yaw at the circuit's speed),
    so faults of the chair do not trip it: they are the filter bank's job, not a stop.
-4. **Effort vs motion** (``effort_volts``, ``stall_speed_radps`` for ``effort_persist_s``):
+4. **Command vs motion** (``effort_volts``, ``stall_speed_radps`` for ``effort_persist_s``):
    a wheel that does not turn under a large command, or turns against it, for longer than
-   the motor needs to respond.
+   the motor needs to respond. The command is what the node last sent the drive: volts for
+   a voltage drive; for a velocity drive (``speed_command``: ODrive, CiA 402, which close
+   their own speed loop) the wheel-speed target in rad/s, "large" then meaning at least
+   ``effort_speed_radps``. Comparing volts there would never fire: a velocity target never
+   reaches 12.
 
 ``check_sample`` returns the new state and a verdict; the node maps any verdict but OK to a
 stop (``OVERSPEED`` keeps the historic PLAUSIBILITY reason, the others ENCODER_IMPLAUSIBLE)
@@ -54,6 +58,9 @@ class PlausibilityParams:
     effort_volts: float
     stall_speed_radps: float
     effort_persist_s: float
+    # Velocity drives: the command is a wheel-speed target (rad/s), large from this value.
+    effort_speed_radps: float
+    speed_command: bool
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,7 +81,8 @@ def check_sample(
     volts: tuple[float, float],
 ) -> tuple[PlausibilityState, Verdict]:
     """Check one encoder sample (wheel speeds over ``dt_s``) against the previous one, the
-    latest gyro rate (None: no fresh gyro, cross-check skipped) and the last command."""
+    latest gyro rate (None: no fresh gyro, cross-check skipped) and the last command
+    (``volts``: volts, or wheel-speed targets in rad/s when ``p.speed_command``)."""
     wl, wr = wheels
     if not (math.isfinite(wl) and math.isfinite(wr)):
         return s, Verdict.OVERSPEED
@@ -92,11 +100,12 @@ def check_sample(
             yaw_bad = s.yaw_bad_s + dt_s
     if verdict is Verdict.OK and yaw_bad >= p.yaw_rate_persist_s - _EPS_S:
         verdict = Verdict.YAW_RATE
+    large = p.effort_speed_radps if p.speed_command else p.effort_volts
     timers: list[float] = []
     for w, u, t0 in zip(wheels, volts, s.effort_bad_s, strict=True):
         stalled = abs(w) < p.stall_speed_radps
         against = w * u < 0.0
-        bad = abs(u) >= p.effort_volts and (stalled or against)
+        bad = abs(u) >= large and (stalled or against)
         t = t0 + dt_s if bad else 0.0
         timers.append(t)
         if verdict is Verdict.OK and t >= p.effort_persist_s - _EPS_S:

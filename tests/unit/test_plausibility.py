@@ -25,6 +25,8 @@ P = PlausibilityParams(
     effort_volts=12.0,
     stall_speed_radps=0.2,
     effort_persist_s=0.20,
+    effort_speed_radps=0.5,
+    speed_command=False,
 )
 DT = 0.01
 
