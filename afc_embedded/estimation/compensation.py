@@ -31,6 +31,10 @@ class CompensationParams:
     scale_tau_s: float = 0.1
     # Bounds on the learnt scale: outside them the geometry is not believed (stays nominal).
     max_scale_error: float = 0.10
+    # The scale is learnt only while the nominal filter holds at least this share of the
+    # probability: a fault developing (its filter rising, not yet decided) must not be
+    # absorbed into the track as a common-mode radius change.
+    learn_probability: float = 0.9
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,7 +51,8 @@ def update_compensation(
     if not out.settled or not (math.isfinite(rl) and math.isfinite(rr) and rl > 0.0 and rr > 0.0):
         return s  # nominal geometry until the bank has settled
     scale = s.scale
-    if out.hypothesis is Hypothesis.NOMINAL and out.moving:
+    nominal_leads = bool(out.probabilities) and out.probabilities[0] >= p.learn_probability
+    if out.hypothesis is Hypothesis.NOMINAL and out.moving and nominal_leads:
         target = p.wheel_radius_m / (0.5 * (rl + rr))
         if abs(target - 1.0) <= p.max_scale_error:
             a = min(1.0, dt_s / p.scale_tau_s)

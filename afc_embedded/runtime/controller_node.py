@@ -299,6 +299,7 @@ class ControllerNode:
         )
         if verdict is Verdict.OK:
             return
+        self.diagnosis.sensor_anomaly()  # the bank names no tyre on a lying encoder
         self.counters.plausibility += 1
         if self.lifecycle.state is NodeState.RUNNING and self._trip is StopReason.NONE:
             log.error("encoder implausible: %s", verdict.value)

@@ -77,6 +77,7 @@ class DiagnosisTask:
         self._last_out: BankOutput | None = None
         self._codes: dict[str, int] | None = None
         self.failed = False
+        self._anomaly = False
         self._t0_ns: int | None = None
         self.trace: DiagnosisTrace | None = DiagnosisTrace() if trace else None
 
@@ -97,7 +98,12 @@ class DiagnosisTask:
         if self.failed:
             return
         try:
-            out = self.bank.step(counts, rate)
+            if self._anomaly:
+                # The plausibility monitor rejected this tick's encoder sample: no row from it.
+                self._anomaly = False
+                out = self.bank.sensor_anomaly()
+            else:
+                out = self.bank.step(counts, rate)
             self._comp = update_compensation(self._cp, self._comp, out, self._dt)
         except Exception:  # the bank must never take the chair down with it
             log.exception("diagnosis bank raised: diagnosis off, nominal geometry from now on")
@@ -111,6 +117,12 @@ class DiagnosisTask:
             tr.probabilities.append(out.probabilities)
             tr.decisions.append(out.hypothesis.value)
             tr.radii.append(self.radii())
+
+    def sensor_anomaly(self) -> None:
+        """Called by the node when its encoder plausibility monitor rejects a sample
+        (``runtime/plausibility.py``): the next tick tells the bank, which then says
+        UNAVAILABLE and learns nothing until the sensors agree again."""
+        self._anomaly = True
 
     def radii(self) -> tuple[float, float]:
         """Estimated true radii (left, right), m: the bank's, on the learnt track scale."""
