@@ -52,9 +52,9 @@ class BankParams:
     shaft_turns_per_wheel_turn: float = 32.0
     control_period_s: float = 0.010
     rows_per_update: int = 10
-    # Measurement noise per row: the gyro's white noise; the encoder speed's quantisation
-    # follows from counts_per_rev and control_period_s (see ``DiagnosisBank.__init__``).
+    # Measurement noise per row: gyro white noise and the quantisation of the encoder speed.
     gyro_noise_radps: float = 0.002
+    speed_noise_radps: float = 0.006
     # Initial uncertainty: the radii (calibration), the bias, a bump's harmonic amplitudes.
     radius_sigma0_m: float = 0.01
     bias_sigma0_radps: float = 0.01
@@ -174,21 +174,10 @@ class DiagnosisBank:
         # Rows are "from", columns "to": mu_prior[j] = sum_i mu[i] M[i, j].
         self._log_m = np.log(m)
         self._k_scale = 2.0 * math.pi / p.counts_per_rev
-        # Noise of the rows (R). Each encoder reading is floor-quantised: an error uniform
-        # over one count, variance q^2 / 12. A row's wheel speed is the centred difference
-        # (theta[k+1] - theta[k-1]) / (2 dt): variance 2 (q^2 / 12) / (2 dt)^2, and the rows
-        # of ticks k and k + 2 share the reading k + 1 with opposite signs: covariance
-        # -(q^2 / 12) / (2 dt)^2. Both wheels, seen in yaw through r / (2 b), plus the gyro's
-        # white noise. Checked against the nominal filter's innovations on the fault-free
-        # circuit (docs/diagnosis.md, "R from fault-free data").
-        var_q = self._k_scale**2 / 12.0
-        yaw2 = 2.0 * (p.wheel_radius_m / (2.0 * p.half_track_m)) ** 2  # two wheels
-        per_speed = var_q / (2.0 * p.control_period_s) ** 2
-        self._var_r = p.gyro_noise_radps**2 + yaw2 * 2.0 * per_speed
-        self._cov_r2 = -yaw2 * per_speed
-        self._tick = 0
-        self._segment = 0
-        self._rows_k: list[tuple[int, int]] = []
+        # Noise of one row: the gyro's, and both wheel speeds' quantisation seen in yaw.
+        self._var_r = p.gyro_noise_radps**2 + (p.speed_noise_radps * p.wheel_radius_m) ** 2 / (
+            2.0 * p.half_track_m**2
+        )
         self._last_counts: tuple[int, int] | None = None
         self._theta = (0.0, 0.0)
         self._hist = _History()
@@ -251,10 +240,10 @@ class DiagnosisBank:
         return kf
 
     def _flat_q(self, i_r: int) -> np.ndarray:
+        """The nominal filter's Q with the flat filter's radius rate on wheel ``i_r``."""
+        flat = Hypothesis.FLAT_LEFT if i_r == _RL else Hypothesis.FLAT_RIGHT
         q = self._filters[0].Q.copy()
-        q[i_r, i_r] = self._filters[self._index[
-            Hypothesis.FLAT_LEFT if i_r == _RL else Hypothesis.FLAT_RIGHT
-        ]].Q[i_r, i_r]
+        q[i_r, i_r] = self._filters[self._index[flat]].Q[i_r, i_r]
         return q
 
     # ------------------------------------------------------------------ the tick
@@ -264,7 +253,6 @@ class DiagnosisBank:
         A missing or non-finite sample breaks the row history (no row across a gap).
         """
         p = self.p
-        self._tick += 1
         ok = (
             counts is not None
             and yaw_rate_radps is not None
@@ -273,7 +261,6 @@ class DiagnosisBank:
         )
         if not ok:
             self._hist = _History()
-            self._segment += 1
             if counts is None:
                 self._last_counts = None
             return self._out
@@ -299,10 +286,8 @@ class DiagnosisBank:
         while the monitor says an encoder lies.
         """
         self._hist = _History()
-        self._segment += 1
         self._rows_h.clear()
         self._rows_z.clear()
-        self._rows_k.clear()
         self._prev_row = None
         self._hold_s = self.p.sensor_recover_s
         self._decision = Hypothesis.UNAVAILABLE
@@ -348,16 +333,13 @@ class DiagnosisBank:
         ]
         self._rows_h.append(row)
         self._rows_z.append(self._hist.gyro[1])
-        self._rows_k.append((self._segment, self._tick))
 
     def _update(self) -> None:
         p = self.p
         h_all = np.array(self._rows_h)
         z_all = np.array(self._rows_z).reshape(-1, 1)
-        k_all = np.array(self._rows_k)
         self._rows_h.clear()
         self._rows_z.clear()
-        self._rows_k.clear()
         if not self._moving:
             # At rest the gyro reads its own bias, and every filter sees it alike: each
             # learns it (that is what separates a bias from a radius difference when the
@@ -392,7 +374,7 @@ class DiagnosisBank:
                 # Rows from the jump on only: those before it belong to the old state.
                 self.jumps += 1
                 k = first + (0 if prev_row is not None else 1)
-                h_all, z_all, k_all = h_all[k:], z_all[k:], k_all[k:]
+                h_all, z_all = h_all[k:], z_all[k:]
                 self._open_step()
                 self._since_step_s = 0.0
             # A larger jump is no bias and no tyre: the gate below drops what follows.
@@ -425,7 +407,7 @@ class DiagnosisBank:
             self._out = self._output()
             return
         hk, zk = h_all[keep], z_all[keep]
-        r = self._row_noise(k_all[keep])
+        r = np.eye(len(zk)) * var_r
         for kf in self._filters:
             kf.update(zk, R=r, H=hk)  # filterpy: Joseph-form covariance update
         if self._moving_s >= p.settle_s:
@@ -450,13 +432,6 @@ class DiagnosisBank:
             self._resync()
         self._decide(self._window_s)
         self._out = self._output()
-
-    def _row_noise(self, k: np.ndarray) -> np.ndarray:
-        """R for the rows with these (segment, tick) keys: var_r on the diagonal, the shared
-        reading's covariance between rows two ticks apart in one unbroken segment."""
-        same = k[:, 0][:, None] == k[:, 0][None, :]
-        two = np.abs(k[:, 1][:, None] - k[:, 1][None, :]) == 2
-        return np.eye(len(k)) * self._var_r + (same & two) * self._cov_r2
 
     def _decide(self, dt_s: float) -> None:
         """Adopt a change when one hypothesis leads for ``dwell_s``, then judge the state.
