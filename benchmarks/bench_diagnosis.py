@@ -76,6 +76,12 @@ def run(quick: bool = False) -> dict[str, Any]:
         "tick_max_us": ticks_sorted[-1],
         "update_ticks": len(updates),
         "update_median_us": statistics.median(updates),
+        # One cycle of ``rows_per_update`` ticks at the medians, per tick: the CPU the bank
+        # takes on average when the machine does not stall (the mean includes stalls).
+        "cycle_median_per_tick_us": (
+            (every - 1) * statistics.median(ticks) + statistics.median(updates)
+        )
+        / every,
         "final_hypothesis": bank.output.hypothesis.value,
         "budget_median_us": 100.0,
         "python": platform.python_version(),
@@ -95,6 +101,10 @@ def report(r: dict[str, Any]) -> None:
         f"p99 {r['tick_p99_us']:7.1f} us   max {r['tick_max_us']:7.1f} us"
     )
     print(f"  per update: median {r['update_median_us']:7.1f} us over {r['update_ticks']} updates")
+    print(
+        f"  per tick over one {r['rows_per_update']}-tick cycle at the medians: "
+        f"{r['cycle_median_per_tick_us']:7.1f} us"
+    )
     ok = "within" if r["tick_median_us"] <= r["budget_median_us"] else "OVER"
     print(
         f"  budget: {r['budget_median_us']:.0f} us median per tick: {ok}; "

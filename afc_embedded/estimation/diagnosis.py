@@ -242,7 +242,7 @@ class DiagnosisBank:
     def _flat_q(self, i_r: int) -> np.ndarray:
         """The nominal filter's Q with the flat filter's radius rate on wheel ``i_r``."""
         flat = Hypothesis.FLAT_LEFT if i_r == _RL else Hypothesis.FLAT_RIGHT
-        q = self._filters[0].Q.copy()
+        q: np.ndarray = np.array(self._filters[0].Q, dtype=float)
         q[i_r, i_r] = self._filters[self._index[flat]].Q[i_r, i_r]
         return q
 
