@@ -428,7 +428,7 @@ class DiagnosisBank:
         self._mu = mu
         self._log_mu = np.log(mu)
         self._since_step_s += self._window_s
-        if self._nominal_mass() >= p.decide_probability and self._since_step_s >= p.step_contest_s:
+        if mu[0] >= p.decide_probability and self._since_step_s >= p.step_contest_s:
             self._resync()
         self._decide(self._window_s)
         self._out = self._output()
@@ -462,20 +462,8 @@ class DiagnosisBank:
                 return
         # Between adoptions the verdict is re-judged only while the nominal filter explains
         # the data (it leads): during a change it is the one filter that is wrong.
-        if self._nominal_mass() >= p.decide_probability and not self._holds(self._decision):
+        if self._mu[0] >= p.decide_probability and not self._holds(self._decision):
             self._decision = self._verdict()
-
-    def _nominal_mass(self) -> float:
-        """The probability of "nothing new is happening". While a flat verdict holds the
-        nominal filter has that flat's model (its radius freedom), so the two filters are the
-        same hypothesis and their probabilities add; counting the nominal filter's alone, the
-        two would split it, the fault filters would never be restarted from the nominal one,
-        and the others would drift unchecked (measured: `flat-right`, seed 5, a wandered
-        `bump-left` filter adopted 27 s after the verdict, with a gyro bias of -39 mrad/s)."""
-        m = float(self._mu[0])
-        if self._decision in self._q_nominal:
-            m += float(self._mu[self._index[self._decision]])
-        return m
 
     def _open_step(self) -> None:
         """A step in the yaw residual: the gyro's zero may have moved (the nominal filter
