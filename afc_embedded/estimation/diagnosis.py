@@ -197,9 +197,17 @@ class DiagnosisBank:
         self._since_step_s = math.inf
         self._hold_s = 0.0
         self._keep = [np.diag((np.diag(kf.P) > 0.0).astype(float)) for kf in self._filters]
+        # The nominal filter's process noise: its own, or, while a flat verdict holds, with
+        # that flat's radius freedom (a flat tyre goes on losing air after it is named).
+        self._q_nominal = {
+            Hypothesis.FLAT_LEFT: self._flat_q(_RL),
+            Hypothesis.FLAT_RIGHT: self._flat_q(_RR),
+        }
+        self._q_nominal_own = self._filters[0].Q.copy()
         self._calibration = self._filters[0].x[:, 0].copy()
         self._adopted_probability = 0.0
         self.adoptions = 0
+        self.anomalies = 0
         self._out = self._output()
 
     # ------------------------------------------------------------------ construction
@@ -231,6 +239,13 @@ class DiagnosisBank:
         kf.Q = np.diag(q) * (p.rows_per_update * p.control_period_s)
         return kf
 
+    def _flat_q(self, i_r: int) -> np.ndarray:
+        """The nominal filter's Q with the flat filter's radius rate on wheel ``i_r``."""
+        flat = Hypothesis.FLAT_LEFT if i_r == _RL else Hypothesis.FLAT_RIGHT
+        q: np.ndarray = np.array(self._filters[0].Q, dtype=float)
+        q[i_r, i_r] = self._filters[self._index[flat]].Q[i_r, i_r]
+        return q
+
     # ------------------------------------------------------------------ the tick
     def step(self, counts: tuple[int, int] | None, yaw_rate_radps: float | None) -> BankOutput:
         """One control tick: the newest encoder counts and gyro rate, or None if none came.
@@ -260,6 +275,25 @@ class DiagnosisBank:
             self._add_row()
         if len(self._rows_z) >= p.rows_per_update:
             self._update()
+        return self._out
+
+    def sensor_anomaly(self) -> BankOutput:
+        """The node's encoder plausibility monitor rejected this tick's sample (a stuck,
+        jumping, reversed or too fast encoder): the bank takes its word. The verdict is
+        UNAVAILABLE, the rows not yet used are dropped, the filters learn nothing, and the
+        bank judges again only after the sensors have agreed for ``sensor_recover_s`` of
+        driving, exactly as after its own gate trips. So the bank never names a tyre fault
+        while the monitor says an encoder lies.
+        """
+        self._hist = _History()
+        self._rows_h.clear()
+        self._rows_z.clear()
+        self._prev_row = None
+        self._hold_s = self.p.sensor_recover_s
+        self._decision = Hypothesis.UNAVAILABLE
+        self._candidate, self._candidate_s = Hypothesis.NOMINAL, 0.0
+        self.anomalies += 1
+        self._out = self._output()
         return self._out
 
     def _advance(self, counts: tuple[int, int]) -> bool:
@@ -321,6 +355,7 @@ class DiagnosisBank:
             return
         # Predict: F = I (the parameters persist), so the prior is P + Q with x unchanged;
         # done in place, which is filterpy's predict without its two 7x7 products by I.
+        self._filters[0].Q = self._q_nominal.get(self._decision, self._q_nominal_own)
         for kf in self._filters:
             kf.P = kf.P + kf.Q
         # A jump of the yaw residual from one tick to the next is no tyre (a tyre deflates
