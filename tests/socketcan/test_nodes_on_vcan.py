@@ -51,6 +51,7 @@ recordings, node logs and a JSON report there.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -72,6 +73,7 @@ from tests.socketcan.vcan_runner import (
     ID_CTL_STATUS,
     ID_DRIVE,
     ID_ENC,
+    ID_GYRO,
     ID_MOTOR,
     ID_PLANT_STATUS,
     ID_REF,
@@ -455,6 +457,34 @@ def test_circuit_runs_k_times_slower_and_tracks(circuit: dict[str, Any]) -> None
     assert sc["rmse_heading_rad"] <= 0.10, sc
 
 
+def _gaps_the_watcher_saw(
+    frames: list[Frame],
+    stream: int,
+    watcher: int,
+    window: tuple[float, float],
+    limit_s: float,
+    period_s: float,
+) -> tuple[list[tuple[float, float]], int]:
+    """Gaps of ``stream`` longer than ``limit_s`` (wall) in ``window`` that the node
+    watching it lived through: it sent a ``watcher`` frame (each tick sends one, every
+    ``period_s``) when the data was older than ``limit_s`` plus half a tick (the margin for
+    candump's timestamps against the node's own clock). Also how many
+    longer gaps there were in all. A gap with the watcher silent from ``limit_s`` on is
+    the whole VM stalled: neither node ran, and the watcher found fresh data when it ran
+    again. A gap the watcher lived through must have stopped it: the test rules it out."""
+    t0, t1 = window
+    ts = [f.ts for f in of_id(frames, stream, t0, t1)]
+    wts = [f.ts for f in of_id(frames, watcher, t0, t1)]
+    seen, longer = [], 0
+    for a, b in itertools.pairwise(ts):
+        if b - a < limit_s:
+            continue
+        longer += 1
+        if any(a + limit_s + 0.5 * period_s < w < b for w in wts):
+            seen.append((a, b))
+    return seen, longer
+
+
 def test_frame_periods_vs_dbc(circuit: dict[str, Any]) -> None:
     p = circuit["periods"]
     k = circuit["k"]
@@ -464,12 +494,21 @@ def test_frame_periods_vs_dbc(circuit: dict[str, Any]) -> None:
     d = p["DriveCommand"]
     assert abs(d["mean_ms"] - 20.0 * k) <= 2.0 * k, d
     assert d["worst_gap_ms"] < 1e3 * SAFETY["drive_timeout_s"] * k, d
-    # User-space streams: no gap ever reached the default watchdog that watches it, x K
-    # (else the node would have stopped, as it must), and the slower status frames keep
-    # their DBC mean x K.
-    for name in ("WheelEncoders", "ImuYawRate"):
-        assert p[name]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"] * k, (name, p[name])
-    assert p["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S * k, p["MotorCommand"]
+    # User-space streams: no gap the watching node lived through reached its default
+    # watchdog, x K (else it would have stopped, as it must; a gap in which the whole VM
+    # stalled, the watcher silent too, is counted and printed), and the slower status
+    # frames keep their DBC mean x K.
+    frames, window, tick = circuit["frames"], circuit["tracking_window"], 0.010 * k
+    watched = (
+        ("WheelEncoders", ID_ENC, ID_MOTOR, SAFETY["encoder_timeout_s"] * k),
+        ("ImuYawRate", ID_GYRO, ID_MOTOR, SAFETY["gyro_timeout_s"] * k),
+        ("MotorCommand", ID_MOTOR, ID_ENC, PLANT_COMMAND_TIMEOUT_S * k),
+    )
+    for name, can_id, watcher, limit in watched:
+        seen, longer = _gaps_the_watcher_saw(frames, can_id, watcher, window, limit, tick)
+        say(f"{name}: {longer} gap(s) over {limit * 1e3:.0f} ms, all whole-VM stalls: {not seen}")
+        FIGURES[f"{name}_gaps_over_watchdog"] = longer
+        assert not seen, (name, seen, p[name])
     for name in ("ControllerStatus", "PlantStatus"):
         assert abs(p[name]["mean_ms"] - 100.0 * k) <= 10.0 * k, (name, p[name])
     assert abs(p["TrackingState"]["mean_ms"] - 50.0 * k) <= 5.0 * k, p["TrackingState"]
@@ -603,8 +642,13 @@ def test_cangen_flood_does_not_stop_the_loop(circuit: dict[str, Any]) -> None:
     assert {s for _, s, _ in ctl_states(frames, t0, t1 + 0.5 * k)} == {"RUNNING"}
     assert set(motor_modes(frames, t0, t1)) == {MODE_VOLTAGE}
     fp = circuit["periods_flood"]
-    assert fp["MotorCommand"]["worst_gap_ms"] < 1e3 * PLANT_COMMAND_TIMEOUT_S * k, fp
-    assert fp["WheelEncoders"]["worst_gap_ms"] < 1e3 * SAFETY["encoder_timeout_s"] * k, fp
+    window, tick = (t0, t1 + 0.5), 0.010 * k
+    for can_id, watcher, limit in (
+        (ID_MOTOR, ID_ENC, PLANT_COMMAND_TIMEOUT_S * k),
+        (ID_ENC, ID_MOTOR, SAFETY["encoder_timeout_s"] * k),
+    ):
+        seen, _ = _gaps_the_watcher_saw(frames, can_id, watcher, window, limit, tick)
+        assert not seen, (hex(can_id), seen, fp)
     assert m["flood end"] < m["stopped"]
 
 
