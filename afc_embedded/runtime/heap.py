@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 
-@dataclass
+@dataclass(eq=False)  # one watch per loop, found in gc.callbacks by identity
 class GcPauses:
     """Every collection's duration while the loop runs (a ``gc.callbacks`` entry)."""
 

@@ -152,6 +152,19 @@ def _cfg(drive: str) -> ControllerConfig:
     return replace(MEASUREMENT_CONFIG, drive=lenient).validate("calibration")
 
 
+def _window(ex: Executor, sched: FixedRateScheduler, ticks: Callable[[], int]) -> dict[str, Any]:
+    """Freeze the heap as a node process does before its loop, run the arming and settling
+    time, then measure one driving window: CPU s, ticks and the worst activation's CPU s."""
+    prepare_for_realtime().stop()
+    t0 = ex.clock.now_ns()
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+    costs: list[float] = []
+    _timed(sched, costs)
+    c0, n0 = _cpu_s(), ticks()
+    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
+    return {"cpu_s": _cpu_s() - c0, "ticks": ticks() - n0, "max_s": max(costs)}
+
+
 def _plant_child(channel: str, drive: str, wfd: int) -> None:
     """A forked child: the plant (behind ``drive``'s protocol) for the whole window."""
     codec = WheelchairCodec.from_dbc()
@@ -162,16 +175,8 @@ def _plant_child(channel: str, drive: str, wfd: int) -> None:
     pose = TrajectoryProvider(ControllerConfig()).default.start_pose
     faults = load_scenario("fault-free").fault_set(params)
     plant = build_plant(drive, bus, codec, params, faults, initial_pose=pose)
-    clock = ScaledClock(TRIAL_K)
-    ex = Executor(clock, [plant.scheduler])
-    prepare_for_realtime().stop()  # as the node process does before its loop
-    t0 = clock.now_ns()
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
-    costs: list[float] = []
-    _timed(plant.scheduler, costs)
-    c0, n0 = _cpu_s(), plant.counters.ticks
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
-    out = {"cpu_s": _cpu_s() - c0, "ticks": plant.counters.ticks - n0, "max_s": max(costs)}
+    ex = Executor(ScaledClock(TRIAL_K), [plant.scheduler])
+    out = _window(ex, plant.scheduler, lambda: plant.counters.ticks)
     bus.shutdown()
     os.write(wfd, json.dumps(out).encode())
 
@@ -188,19 +193,8 @@ def _controller_child(channel: str, drive_kind: str, wfd: int) -> None:
     ctl = ControllerNode(bus, codec, cfg, clock, TrajectoryProvider(cfg), drive=drive)
     sup = SupervisorNode(sup_bus, sup_codec, SupervisorScript(ARM_S))
     ex = Executor(clock, [sup.scheduler, ctl.scheduler])
-    prepare_for_realtime().stop()
-    t0 = clock.now_ns()
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
-    costs: list[float] = []
-    _timed(ctl.scheduler, costs)
-    c0, n0 = _cpu_s(), ctl.counters.ticks
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
-    out = {
-        "cpu_s": _cpu_s() - c0,
-        "ticks": ctl.counters.ticks - n0,
-        "max_s": max(costs),
-        "state": f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}",
-    }
+    out = _window(ex, ctl.scheduler, lambda: ctl.counters.ticks)
+    out["state"] = f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}"
     ctl.shutdown()
     bus.shutdown()
     sup.shutdown()
