@@ -77,6 +77,24 @@ def can_utils_session() -> Iterator[None]:
     yield
 
 
+@pytest.fixture(scope="session", autouse=True)
+def stall_witness() -> Iterator[None]:
+    """The session's stall witness (``stall_watch.py``, see ``vcan_runner.run_scenario``),
+    from before the calibration to the end; what it saw is printed at the end."""
+    if vcan_skip_reason() is not None:
+        yield
+        return
+    from tests.socketcan.vcan_runner import stall_summary, start_stall_witness
+
+    p = start_stall_witness()
+    try:
+        yield
+    finally:
+        p.terminate()
+        p.wait(10)
+        print(f"\nsocketcan tier: {stall_summary()}", flush=True)
+
+
 @pytest.fixture(scope="session")
 def time_scale() -> float:
     """The tier's time scale K, measured here (in the VM) before any node starts: see

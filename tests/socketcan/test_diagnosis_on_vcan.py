@@ -1,7 +1,7 @@
 """A flat tyre injected with ``cansend`` into the running nodes on ``vcan0``, named by the
 controller's diagnosis bank on the bus (issue #8).
 
-``afc-sim-plant``, ``afc-controller`` (with the tier's VM configuration) and
+``afc-sim-plant``, ``afc-controller`` (the default configuration, at the tier's K) and
 ``afc-supervisor`` run as separate processes on SocketCAN. Once the chair has driven for
 12 s (the bank has settled), Debian's ``cansend`` puts one ``FaultInject`` frame on the bus
 (FLAT_TYRE, LEFT, 0.04 m, now, for good). ``candump -L`` records everything; afterwards the
@@ -30,6 +30,7 @@ from tests.socketcan.vcan_runner import (
     dbc,
     frame_text,
     parse_candump_log,
+    run_scenario,
 )
 
 pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
@@ -43,7 +44,13 @@ FLAT_DELAY_LIMIT_S = 5.0  # the issue's figure for a flat tyre
 def injected(
     tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
 ) -> dict[str, Any]:
-    out = Path(tmp_path_factory.mktemp("diagnosis"))
+    return run_scenario(
+        "the flat tyre",
+        lambda n: _injected(Path(tmp_path_factory.mktemp(f"diagnosis{n}")), time_scale),
+    )
+
+
+def _injected(out: Path, time_scale: float) -> dict[str, Any]:
     db = dbc()
     inject = db.get_message_by_name("FaultInject")
     data = inject.encode(
@@ -64,14 +71,18 @@ def injected(
         rig.start_plant()
         rig.start_controller()
         rig.wait_ctl(NodeState.DISARMED, NODE_START_TIMEOUT_S)
+        rig.realtime()
         rig.start_supervisor()
         rig.wait_ctl(NodeState.RUNNING, NODE_START_TIMEOUT_S)
+        t_run = rig.mark("running")
         rig.mon.settle(DRIVE_BEFORE_S * k)
         r["t_inject"] = rig.mark("inject")
         cansend(frame_text(inject.frame_id, bytes(data)))
         rig.mon.settle(WATCH_AFTER_S * k)
         rig.mark("end")
         rig.stop_all()
+    # A timing trip while the chair drives is unexpected: void if a witnessed stall explains it.
+    rig.void_if_explained(t_run, rig.marks["end"])
     frames = parse_candump_log(rig.log_path)
     diag = db.get_message_by_name("FaultDiagnosis")
     r["diagnosis"] = [

@@ -48,6 +48,8 @@ from tests.socketcan.vcan_runner import (
     displacement,
     of_id,
     parse_candump_log,
+    run_scenario,
+    stall_summary,
 )
 
 pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
@@ -155,8 +157,11 @@ def _run(kind: str, out: Path, k: float) -> dict[str, Any]:
         ]
         r["summaries"] = rig.summaries()
         r["tails"] = rig.tails()
+    # A timing trip while the chair drives is unexpected: void if a witnessed stall explains it.
+    rig.void_if_explained(t_run, t_kill)
     r["marks"] = rig.marks
     r["wall_s"] = round(time.monotonic() - t_begin, 1)
+    r["stalls"] = stall_summary(t_run, t_kill)
     frames = parse_candump_log(rig.log_path)
     t_rec = rig.marks["recording"]
 
@@ -215,7 +220,7 @@ def test_drive_kind_on_vcan(
     kind: str, tmp_path: Path, can_utils_session: None, drive_time_scale: Callable[[str], float]
 ) -> None:
     k = drive_time_scale(kind)
-    r = _run(kind, tmp_path / kind, k)
+    r = run_scenario(f"the {kind} drives", lambda n: _run(kind, tmp_path / f"{kind}{n}", k))
     tails = r["tails"]
     # Before arming: no enable request, the drives say not enabled, the chair stands.
     assert r["enable_requests_before_arming"] == 0, tails

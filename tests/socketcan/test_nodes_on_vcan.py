@@ -98,8 +98,10 @@ from tests.socketcan.vcan_runner import (
     periods,
     proc_net_can,
     raw,
+    run_scenario,
     score,
     speed_at,
+    stall_summary,
     standstill_since,
     truth_pose,
 )
@@ -269,7 +271,12 @@ def _inject(rig: Rig) -> dict[str, Any]:
 def circuit(
     tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
 ) -> dict[str, Any]:
-    out = _out_dir(tmp_path_factory, "circuit")
+    return run_scenario(
+        "the route", lambda n: _circuit(_out_dir(tmp_path_factory, f"circuit{n}"), time_scale)
+    )
+
+
+def _circuit(out: Path, time_scale: float) -> dict[str, Any]:
     r: dict[str, Any] = {"out": str(out), "k": time_scale}
     FIGURES["time_scale"] = time_scale
     t_begin = time.monotonic()
@@ -325,8 +332,11 @@ def circuit(
         r["nodes"] = rig.node_report()
         r["summaries"] = rig.summaries()
         r["tails"] = rig.tails()
+    # Every timing trip on the route is unexpected: void if a witnessed stall explains it.
+    rig.void_if_explained(t_run, rig.marks["stopped"])
     r["marks"] = rig.marks
     r["scenario_wall_s"] = round(time.monotonic() - t_begin, 1)
+    r["stalls"] = stall_summary(t_run, rig.marks["stopped"])
     frames = parse_candump_log(rig.log_path)
     r["frames"] = frames
     refs = of_id(frames, ID_REF)
@@ -672,7 +682,13 @@ def _rearm(rig: Rig, tag: str) -> None:
 def kills(
     tmp_path_factory: pytest.TempPathFactory, can_utils_session: None, time_scale: float
 ) -> dict[str, Any]:
-    out = _out_dir(tmp_path_factory, "kills")
+    # A stall-voided run shows as a failed _drive/wait_ctl inside the Rig (Rig.__exit__).
+    return run_scenario(
+        "the kills", lambda n: _kills(_out_dir(tmp_path_factory, f"kills{n}"), time_scale)
+    )
+
+
+def _kills(out: Path, time_scale: float) -> dict[str, Any]:
     r: dict[str, Any] = {"out": str(out), "k": time_scale}
     t_begin = time.monotonic()
     with Rig(out, time_scale) as rig:

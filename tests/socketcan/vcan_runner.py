@@ -20,11 +20,12 @@ import shutil
 import signal
 import statistics
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, cast
+from typing import IO, Any, TypeVar, cast
 
 import can
 import cantools
@@ -286,6 +287,139 @@ def gap_summary(st: dict[str, Any]) -> str:
     )
 
 
+# --------------------------------------------------------------------------- stalls
+# The stall witness (stall_watch.py): one per session, started by the conftest, at a
+# SCHED_FIFO priority above the nodes', so that only a stall of the whole VM (or of the host
+# under it) delays it.
+STALL_WITNESS_PRIORITY = RT_PRIORITY + 10
+STALL_LOG = Path("/tmp/afc-vcan-stalls.log")  # the VM's own /tmp
+# What a node stops for when its inputs or its own ticks come too late: the reasons that a
+# stall of the whole machine can cause. (A stuck encoder, a NaN, a stop request cannot.)
+TIMING_REASONS = frozenset(
+    {
+        StopReason.DRIVE_COMMAND_LOST,
+        StopReason.ENCODER_STALE,
+        StopReason.GYRO_STALE,
+        StopReason.OVERRUN,
+        StopReason.DRIVE_LOST,
+        StopReason.PLANT_FAULT,
+    }
+)
+# A witnessed stall explains a timing trip when it is at least two control periods long
+# (x K; a sensor watchdog of 3 periods trips on a stall of about 2 periods plus the one in
+# flight) and ends at most STALL_BEFORE_TRIP_S x K before the stop shows on the bus (the
+# longest of the timing watchdogs is the drives' 0.300 s heartbeat).
+STALL_MIN_PERIODS = 2
+CONTROL_PERIOD_S = 0.010
+STALL_BEFORE_TRIP_S = 0.5
+# How often a scenario may run: a run that a witnessed stall voided is repeated, with a new
+# recording and new node processes; a run that fails otherwise fails at once.
+SCENARIO_ATTEMPTS = 3
+T = TypeVar("T")
+
+
+def start_stall_witness() -> subprocess.Popen[bytes]:
+    """Start the stall witness (``stall_watch.py``), writing to STALL_LOG; returns once it
+    has written its header line."""
+    path = STALL_LOG
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-I",
+            "-S",
+            str(HERE / "stall_watch.py"),
+            str(path),
+            str(STALL_WITNESS_PRIORITY),
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=_die_with_parent,  # noqa: PLW1509
+    )
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline and p.poll() is None:
+        with contextlib.suppress(OSError):
+            if path.read_text().startswith("#"):
+                break
+        time.sleep(0.1)
+    return p
+
+
+def vm_stalls(
+    t0: float = -math.inf, t1: float = math.inf, min_s: float = 0.0, path: Path | None = None
+) -> list[tuple[float, float]]:
+    """The witnessed stalls ``(end, length)`` in seconds, CLOCK_REALTIME, that ended in
+    ``[t0, t1]`` and lasted at least ``min_s`` (from ``path``, by default STALL_LOG)."""
+    try:
+        lines = (path or STALL_LOG).read_text().splitlines()
+    except OSError:
+        return []
+    out = []
+    for ln in lines:
+        if ln.startswith("#"):
+            continue
+        parts = ln.split()
+        if len(parts) == 2:
+            end, gap = float(parts[0]), float(parts[1])
+            if t0 <= end <= t1 and gap >= min_s:
+                out.append((end, gap))
+    return out
+
+
+def stall_summary(t0: float = -math.inf, t1: float = math.inf) -> str:
+    st = vm_stalls(t0, t1)
+    if not st:
+        return "the stall witness saw no wake-up later than 30 ms"
+    n100 = sum(1 for _, g in st if g >= 0.100)
+    worst = max(g for _, g in st)
+    return (
+        f"the stall witness saw {len(st)} wake-ups later than 30 ms, {n100} of at least "
+        f"100 ms, the longest {worst * 1000:.0f} ms"
+    )
+
+
+class VoidedByStallError(Exception):
+    """A scenario's run that a stall of the whole VM explains: it says nothing about the
+    nodes, and runs again (``run_scenario``)."""
+
+
+def timing_trip_explained(
+    frames: Sequence[Frame], k: float, t0: float = -math.inf, t1: float = math.inf
+) -> str | None:
+    """If the controller stopped on a timing reason in ``[t0, t1]`` right after a witnessed
+    stall long enough to cause it, say so; otherwise None (no trip, or the nodes' own)."""
+    min_s = STALL_MIN_PERIODS * CONTROL_PERIOD_S * k
+    was = None
+    for ts, state, reason in ctl_states(frames, t0, t1):
+        entered = state == NodeState.SAFE_STOP.name and was != state
+        was = state
+        if not entered or StopReason[reason] not in TIMING_REASONS:
+            continue
+        st = vm_stalls(ts - STALL_BEFORE_TRIP_S * k, ts + 0.1, min_s)
+        if not st:
+            continue  # this trip is not the machine's; a later one may be
+        end, gap = max(st, key=lambda s: s[1])
+        return (
+            f"SAFE_STOP/{reason} at {ts:.3f}, {ts - end:.3f} s after the VM stood still for "
+            f"{gap * 1000:.0f} ms (>= {STALL_MIN_PERIODS} periods x K = {min_s * 1000:.0f} ms)"
+        )
+    return None
+
+
+def run_scenario(what: str, attempt: Callable[[int], T]) -> T:
+    """``attempt(n)`` for n = 1, 2, ...: the first run that is not voided by a witnessed
+    stall (``VoidedByStallError``) counts; after SCENARIO_ATTEMPTS voided runs the scenario fails,
+    naming each stall. Every void is printed (CI's output shows how often it happens)."""
+    voids: list[str] = []
+    for n in range(1, SCENARIO_ATTEMPTS + 1):
+        try:
+            return attempt(n)
+        except VoidedByStallError as v:
+            voids.append(str(v))
+            print(f"\n*** {what}: run {n} voided by a stall of the VM: {v}", flush=True)
+    raise AssertionError(f"{what}: all {SCENARIO_ATTEMPTS} runs voided by VM stalls: {voids}")
+
+
 # --------------------------------------------------------------------------- processes
 @dataclass
 class Proc:
@@ -509,8 +643,18 @@ class Rig:
         self.mark("recording")
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> None:
         self.stop_all()
+        if exc_type is not None and issubclass(exc_type, AssertionError):
+            # A scenario that failed while it ran: void if a witnessed stall explains a trip.
+            self.void_if_explained(self.marks.get("recording", -math.inf), time.time())
+
+    def void_if_explained(self, t0: float, t1: float) -> None:
+        """Raise VoidedByStallError if the controller stopped on a timing reason in ``[t0, t1]``
+        right after a witnessed stall of the VM (``timing_trip_explained``)."""
+        why = timing_trip_explained(parse_candump_log(self.log_path), self.time_scale, t0, t1)
+        if why is not None:
+            raise VoidedByStallError(why)
 
     @property
     def mon(self) -> Monitor:
