@@ -23,7 +23,11 @@ cia402): a CiA 402 controller (canopen) costs more per tick than the afc one. Th
 so that each node needs at most BUDGET (40 %) of a vCPU, leaving the rest for candump, the
 TESTER and the emulator's own stalls; and K >= worst single activation / 10 ms, so that even
 the slowest activation measured fits in its period (on a busy host the VM makes single
-ticks 3-4x the mean, and a few of those in a row are the default overrun budget of 3);
+ticks 3-4x the mean, and a few of those in a row are the default overrun budget of 3),
+counting only the node's own time: the session's stall witness (``stall_watch.py``) logs
+when the whole VM stood still, and inside the guest such time shows as the running
+thread's CPU time (a 143 ms "activation" in one calibration under a CPU hog, which chose
+K = 14.5), so the witnessed stall time inside an activation is taken out;
 and K >= K_FLOOR (6): the VM's rarer stalls, which a 2 s window does not see (K_FLOOR's
 comment gives the runs it comes from).
 ``AFC_VCAN_TIME_SCALE=K`` overrides the choice (the
@@ -60,6 +64,7 @@ from sim_plant.drives import build_plant
 from sim_plant.model import ChairParams
 from sim_plant.node import CONSUMED as PLANT_CONSUMED
 from sim_plant.scenario import load_scenario
+from tests.socketcan.vcan_runner import vm_stalls
 
 BUDGET = 0.40  # share of one vCPU a node may need
 STEP = 0.5  # K is rounded up to a multiple of this
@@ -101,6 +106,13 @@ class Calibration:
     k: float
     overridden: bool
     drive: str = "afc"
+    worst_raw_ms: float = 0.0  # the same, with the witnessed VM stalls inside it counted
+
+    def _worst(self) -> str:
+        w = f"{self.worst_ms:.1f} ms"
+        if self.worst_raw_ms > self.worst_ms + 0.05:
+            w += f" ({self.worst_raw_ms:.1f} ms with the VM's witnessed stalls inside it)"
+        return w
 
     def line(self) -> str:
         src = f"{ENV}={self.k:g} (measured {self.measured_k:g})" if self.overridden else "chosen"
@@ -109,7 +121,7 @@ class Calibration:
             f"CPU per 10 ms tick here, two node processes in real time at K = {TRIAL_K:g}: "
             f"controller "
             f"{self.controller_ms:.2f} ms, plant {self.plant_ms:.2f} ms, worst single activation "
-            f"{self.worst_ms:.1f} ms ({self.periods} ticks, {self.wall_s:.1f} s); K >= mean "
+            f"{self._worst()} ({self.periods} ticks, {self.wall_s:.1f} s); K >= mean "
             f"cost / ({BUDGET:.0%} x {PERIOD_S * 1e3:.0f} ms) and K >= worst / "
             f"{PERIOD_S * 1e3:.0f} ms, in steps of {STEP:g}, and K >= {K_FLOOR:g}"
         )
@@ -121,17 +133,36 @@ def choose_k(cost_s: float, period_s: float = PERIOD_S) -> float:
     return max(1.0, math.ceil(raw / STEP - 1e-9) * STEP)
 
 
-def _timed(sched: FixedRateScheduler, costs: list[float]) -> None:
-    """Wrap each task of ``sched`` to append its CPU seconds per activation to ``costs``."""
+Activation = tuple[float, float, float]  # CPU s, wall start and end (CLOCK_REALTIME, s)
+WORST_KEPT = 20  # the costliest activations each child reports, with their wall times
+
+
+def _timed(sched: FixedRateScheduler, costs: list[Activation]) -> None:
+    """Wrap each task of ``sched`` to append (CPU s, wall start, wall end) per activation to
+    ``costs``. Wall times, so that a witnessed stall of the VM can be taken out: inside the
+    guest, time the whole VM stood still is counted as the running thread's CPU time."""
     for task in sched.tasks:
         fn = task.fn
 
         def run(now_ns: int, fn: Callable[[int], None] = fn) -> None:
-            c0 = time.thread_time()
+            w0, c0 = time.time(), time.thread_time()
             fn(now_ns)
-            costs.append(time.thread_time() - c0)
+            costs.append((time.thread_time() - c0, w0, time.time()))
 
         task.fn = run
+
+
+def stall_overlap_s(t0: float, t1: float, stalls: list[tuple[float, float]]) -> float:
+    """Seconds of ``[t0, t1]`` during which a witnessed stall ``(end, length)`` held the VM."""
+    return sum(max(0.0, min(t1, end) - max(t0, end - gap)) for end, gap in stalls)
+
+
+def node_worst_s(activations: list[Activation], stalls: list[tuple[float, float]]) -> float:
+    """The costliest activation's CPU s once the witnessed stalls inside it are taken out."""
+    return max(
+        (max(0.0, c - stall_overlap_s(t0, t1, stalls)) for c, t0, t1 in activations),
+        default=0.0,
+    )
 
 
 def _cpu_s() -> float:
@@ -158,11 +189,12 @@ def _window(ex: Executor, sched: FixedRateScheduler, ticks: Callable[[], int]) -
     prepare_for_realtime().stop()
     t0 = ex.clock.now_ns()
     ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
-    costs: list[float] = []
+    costs: list[Activation] = []
     _timed(sched, costs)
     c0, n0 = _cpu_s(), ticks()
     ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
-    return {"cpu_s": _cpu_s() - c0, "ticks": ticks() - n0, "max_s": max(costs)}
+    worst = sorted(costs, reverse=True)[:WORST_KEPT]
+    return {"cpu_s": _cpu_s() - c0, "ticks": ticks() - n0, "worst": worst}
 
 
 def _plant_child(channel: str, drive: str, wfd: int) -> None:
@@ -228,11 +260,12 @@ def _result(pid: int, rfd: int, what: str) -> dict[str, Any]:
     return out
 
 
-def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, int, float]:
+def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, float, int, float]:
     """(controller s, plant s) CPU per period while the chair drives, the worst single
-    activation's CPU s of either node, periods, wall s. Each node is its own forked process
-    with its start-up heap frozen, as the node processes are (``runtime/heap.py``): the
-    TESTER's own heap and collector stay out of the figures."""
+    activation's CPU s of either node (without, then with, the witnessed stalls of the VM
+    inside it), periods, wall s. Each node is its own forked process with its start-up heap
+    frozen, as the node processes are (``runtime/heap.py``): the TESTER's own heap and
+    collector stay out of the figures."""
     w0 = time.monotonic()
     plant = _fork(_plant_child, channel, drive)
     ctl = _fork(_controller_child, channel, drive)
@@ -241,13 +274,15 @@ def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, int,
     if c.get("state") != "RUNNING/NONE":
         raise RuntimeError(f"calibration: the controller stopped while measured ({c.get('state')})")
     plant_s = p["cpu_s"] / max(int(p["ticks"]), 1)
-    worst = max(float(c["max_s"]), float(p["max_s"]))
+    acts = [(float(a), float(b), float(e)) for a, b, e in [*c["worst"], *p["worst"]]]
+    raw = max((a[0] for a in acts), default=0.0)
+    worst = node_worst_s(acts, vm_stalls())  # none when no witness runs (by hand)
     ticks = int(c["ticks"])
-    return c["cpu_s"] / max(ticks, 1), plant_s, worst, ticks, time.monotonic() - w0
+    return c["cpu_s"] / max(ticks, 1), plant_s, worst, raw, ticks, time.monotonic() - w0
 
 
 def calibrate(channel: str, drive: str = "afc") -> Calibration:
-    ctl_s, plant_s, worst_s, n, wall = measure(channel, drive)
+    ctl_s, plant_s, worst_s, raw_s, n, wall = measure(channel, drive)
     measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET), K_FLOOR)
     override = os.environ.get(ENV)
     k = measured
@@ -256,7 +291,16 @@ def calibrate(channel: str, drive: str = "afc") -> Calibration:
         if not (math.isfinite(k) and k >= 1.0):
             raise ValueError(f"{ENV}={override!r}: expected a number >= 1")
     return Calibration(
-        ctl_s * 1e3, plant_s * 1e3, worst_s * 1e3, n, wall, measured, k, bool(override), drive
+        ctl_s * 1e3,
+        plant_s * 1e3,
+        worst_s * 1e3,
+        n,
+        wall,
+        measured,
+        k,
+        bool(override),
+        drive,
+        raw_s * 1e3,
     )
 
 

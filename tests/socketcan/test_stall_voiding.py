@@ -184,3 +184,18 @@ def test_the_witness_log_is_read_by_window_and_length(tmp_path: Path) -> None:
     assert vr.vm_stalls(path=p) == [(10.0, 0.04), (20.0, 0.15), (30.0, 0.25)]
     assert vr.vm_stalls(15.0, 35.0, 0.2, path=p) == [(30.0, 0.25)]
     assert vr.vm_stalls(path=tmp_path / "missing.log") == []
+
+
+def test_the_calibration_takes_witnessed_stall_time_out_of_an_activation() -> None:
+    from tests.socketcan.calibrate import node_worst_s, stall_overlap_s
+
+    # A stall (end 10.15, length 0.1) covering [10.05, 10.15] of an activation [10.0, 10.2].
+    assert stall_overlap_s(10.0, 10.2, [(10.15, 0.1)]) == pytest.approx(0.1)
+    assert stall_overlap_s(10.0, 10.2, [(10.05, 0.1)]) == pytest.approx(0.05)  # half inside
+    assert stall_overlap_s(10.0, 10.2, [(9.9, 0.1)]) == 0.0  # before it
+    acts = [(0.143, 10.0, 10.2), (0.040, 20.0, 20.04)]
+    # Without a witnessed stall the 143 ms activation counts whole ...
+    assert node_worst_s(acts, []) == pytest.approx(0.143)
+    # ... with 120 ms of it witnessed, 23 ms are the node's, and the 40 ms one is the worst.
+    assert node_worst_s(acts, [(10.17, 0.12)]) == pytest.approx(0.040)
+    assert node_worst_s([], []) == 0.0
