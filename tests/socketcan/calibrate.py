@@ -272,7 +272,9 @@ def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, floa
     c = _result(*ctl, "controller")
     p = _result(*plant, "plant")
     if c.get("state") != "RUNNING/NONE":
-        raise RuntimeError(f"calibration: the controller stopped while measured ({c.get('state')})")
+        raise MeasurementStoppedError(
+            f"calibration: the {drive} controller stopped while measured ({c.get('state')})"
+        )
     plant_s = p["cpu_s"] / max(int(p["ticks"]), 1)
     acts = [(float(a), float(b), float(e)) for a, b, e in [*c["worst"], *p["worst"]]]
     raw = max((a[0] for a in acts), default=0.0)
@@ -281,8 +283,25 @@ def measure(channel: str, drive: str = "afc") -> tuple[float, float, float, floa
     return c["cpu_s"] / max(ticks, 1), plant_s, worst, raw, ticks, time.monotonic() - w0
 
 
+class MeasurementStoppedError(RuntimeError):
+    """The measured controller left RUNNING inside the window: the window measured a stop."""
+
+
+# Measurement runs per calibration at most. A run whose controller stopped measured nothing
+# useful and is repeated: under a CPU hog one CiA 402 measurement run (lenient watchdogs,
+# the default plausibility check) stopped on ENCODER_IMPLAUSIBLE once in five sessions.
+MEASURE_ATTEMPTS = 3
+
+
 def calibrate(channel: str, drive: str = "afc") -> Calibration:
-    ctl_s, plant_s, worst_s, raw_s, n, wall = measure(channel, drive)
+    for n_try in range(1, MEASURE_ATTEMPTS + 1):
+        try:
+            ctl_s, plant_s, worst_s, raw_s, n, wall = measure(channel, drive)
+            break
+        except MeasurementStoppedError as e:
+            if n_try == MEASURE_ATTEMPTS:
+                raise
+            print(f"\nsocketcan tier: {e}; measuring again (run {n_try + 1})", flush=True)
     measured = max(choose_k(max(ctl_s, plant_s)), choose_k(worst_s, PERIOD_S / BUDGET), K_FLOOR)
     override = os.environ.get(ENV)
     k = measured
