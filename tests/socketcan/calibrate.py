@@ -64,11 +64,11 @@ from sim_plant.drives import build_plant
 from sim_plant.model import ChairParams
 from sim_plant.node import CONSUMED as PLANT_CONSUMED
 from sim_plant.scenario import load_scenario
-from tests.socketcan.vcan_runner import vm_stalls
+from tests.socketcan.vcan_runner import CONTROL_PERIOD_S, vm_stalls
 
 BUDGET = 0.40  # share of one vCPU a node may need
 STEP = 0.5  # K is rounded up to a multiple of this
-PERIOD_S = 0.010  # the control and plant period (DBC: MotorCommand, WheelEncoders)
+PERIOD_S = CONTROL_PERIOD_S  # the control and plant period (DBC: MotorCommand, WheelEncoders)
 PLANT_SUBSTEP_S = 0.002  # the plant's RK4 sub-step in the tier (afc-sim-plant --substep)
 TRIAL_K = 8.0  # the time scale of the measurement run itself
 # The least K, whatever the measurement says. The VM stalls now and then for longer than a

@@ -38,6 +38,7 @@ from afc_embedded.runtime.scorer import TruthScorer
 from tests.cli_helpers import script_argv
 from tests.integration.two_process_runner import _die_with_parent, cpu_seconds, period_stats
 from tests.socketcan.forked import ForkedNode, fork_node
+from tests.socketcan.stall_watch import MIN_GAP_S
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -368,12 +369,13 @@ def vm_stalls(
 
 def stall_summary(t0: float = -math.inf, t1: float = math.inf) -> str:
     st = vm_stalls(t0, t1)
+    late = f"later than {MIN_GAP_S * 1000:.0f} ms"  # what the witness logs at all
     if not st:
-        return "the stall witness saw no wake-up later than 30 ms"
+        return f"the stall witness saw no wake-up {late}"
     n100 = sum(1 for _, g in st if g >= 0.100)
     worst = max(g for _, g in st)
     return (
-        f"the stall witness saw {len(st)} wake-ups later than 30 ms, {n100} of at least "
+        f"the stall witness saw {len(st)} wake-ups {late}, {n100} of at least "
         f"100 ms, the longest {worst * 1000:.0f} ms"
     )
 
