@@ -33,6 +33,8 @@ BUDGETS: dict[str, tuple[float, float | None]] = {
     "adaptive": (0.5e-3, 2e-3),
 }
 NAIVE_RATIO_GOAL = 50.0
+# The whole control tick (drain, supervise, law, encode, send), median, on the virtual bus.
+TICK_BUDGET_S = 100e-6
 
 
 def _pct(xs: list[float], q: float) -> float:
@@ -151,7 +153,7 @@ def run(quick: bool) -> dict[str, Any]:
     inputs = _inputs(n_outer)
     out: dict[str, Any] = {"controllers": {}}
     print(f"{'controller':12s} {'outer step median':>18s} {'p99':>10s}   budget       "
-          f"{'control tick median':>20s} {'p99':>10s}")  # fmt: skip
+          f"{'control tick median':>20s} {'p99':>10s}   tick budget")  # fmt: skip
     for name in LAWS:
         ts, cpu = outer_step_times(name, inputs)
         tk = tick_times(name, tick_s)
@@ -162,7 +164,8 @@ def run(quick: bool) -> dict[str, Any]:
         budget = f"<= {b_med * 1e6:.0f} us" + (f", p99 <= {b_p99 * 1e6:.0f}" if b_p99 else "")
         print(
             f"{name:12s} {med * 1e6:15.1f} us {p99 * 1e6:7.1f} us   {budget:18s} "
-            f"{'ok' if ok else 'MISSED':6s} {tmed * 1e6:12.1f} us {tp99 * 1e6:7.1f} us"
+            f"{'ok' if ok else 'MISSED':6s} {tmed * 1e6:12.1f} us {tp99 * 1e6:7.1f} us   "
+            f"<= {TICK_BUDGET_S * 1e6:.0f} us {'ok' if tmed <= TICK_BUDGET_S else 'MISSED'}"
         )
         print(
             f"{'':12s} thread CPU time (no preemption): median "
@@ -177,6 +180,8 @@ def run(quick: bool) -> dict[str, Any]:
             "tick_median_s": tmed,
             "tick_p99_s": tp99,
             "ticks": len(tk),
+            "tick_budget_median_s": TICK_BUDGET_S,
+            "tick_within_budget": tmed <= TICK_BUDGET_S,
             "budget_median_s": b_med,
             "budget_p99_s": b_p99,
             "within_budget": ok,

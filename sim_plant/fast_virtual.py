@@ -11,12 +11,20 @@ result as ``BusABC.recv``: the next frame if it passes the filters, else ``None`
 level-9 debug log line is left out). Everything else is python-can's: the channel registry
 is shared, so a plain ``can.Bus(interface="virtual", channel=...)`` on the same channel
 sends to and receives from these buses as before.
+
+``accept_ids`` does what a SocketCAN node's kernel filters do (the real nodes open their
+buses with them): a frame with another standard id is never queued for this bus, so the
+sender copies a frame only for the buses that consume it and the receiver never reads the
+rest. Error frames are always delivered (on SocketCAN they pass the error mask, not the id
+filters). A frame queued by a plain ``virtual`` bus, which does not know the filter, is
+skipped on receive instead. Without ``accept_ids`` every frame is delivered, as before.
 """
 
 from __future__ import annotations
 
 import queue
 import time
+from collections.abc import Collection
 from typing import Any
 
 import can
@@ -44,6 +52,22 @@ def receiver_copy(msg: can.Message, timestamp: float, channel: object, is_rx: bo
     )
 
 
+class _RxQueue(queue.SimpleQueue):  # type: ignore[type-arg]
+    """A receive queue that knows which standard ids its bus accepts (None: all)."""
+
+    def __init__(self, accept: frozenset[int] | None) -> None:
+        super().__init__()
+        self.accept = accept
+
+
+def _accepted(accept: frozenset[int] | None, msg: can.Message) -> bool:
+    return (
+        accept is None
+        or msg.is_error_frame
+        or (not msg.is_extended_id and msg.arbitration_id in accept)
+    )
+
+
 class FastVirtualBus(VirtualBus):
     """A ``virtual`` bus whose ``send`` copies frames cheaply; same semantics otherwise."""
 
@@ -52,6 +76,7 @@ class FastVirtualBus(VirtualBus):
         channel: Any = None,
         receive_own_messages: bool = False,
         rx_queue_size: int = 0,
+        accept_ids: Collection[int] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(
@@ -60,8 +85,11 @@ class FastVirtualBus(VirtualBus):
             rx_queue_size=rx_queue_size,
             **kwargs,
         )
+        self._accept = None if accept_ids is None else frozenset(accept_ids)
+        if accept_ids is not None and rx_queue_size != 0:
+            raise ValueError("accept_ids needs the unbounded receive queue (rx_queue_size=0)")
         if rx_queue_size == 0:  # unbounded: a SimpleQueue has the same put/get behaviour
-            fast: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+            fast = _RxQueue(self._accept)
             with channels_lock:
                 i = next(i for i, q in enumerate(self.channel) if q is self.queue)
                 self.channel[i] = fast  # type: ignore[call-overload]
@@ -70,11 +98,14 @@ class FastVirtualBus(VirtualBus):
     def recv(self, timeout: float | None = None) -> can.Message | None:
         if timeout is not None and timeout <= 0:
             self._check_if_open()
-            try:
-                msg = self.queue.get_nowait()
-            except queue.Empty:
-                return None
-            return msg if self._matches_filters(msg) else None
+            accept = self._accept
+            while True:
+                try:
+                    msg = self.queue.get_nowait()
+                except queue.Empty:
+                    return None
+                if accept is None or _accepted(accept, msg):  # else: as if never queued
+                    return msg if self._matches_filters(msg) else None
         return super().recv(timeout)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -84,6 +115,8 @@ class FastVirtualBus(VirtualBus):
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
+            if not _accepted(getattr(bus_queue, "accept", None), msg):
+                continue  # that bus's kernel filter would drop it
             m = receiver_copy(msg, timestamp, self.channel_id, bus_queue is not self.queue)
             try:
                 bus_queue.put(m, block=True, timeout=timeout)
@@ -95,8 +128,23 @@ class FastVirtualBus(VirtualBus):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if timeout is not None and timeout <= 0:
             self._check_if_open()
-            try:
-                return self.queue.get_nowait(), False
-            except queue.Empty:
-                return None, False
+            accept = self._accept
+            while True:
+                try:
+                    msg = self.queue.get_nowait()
+                except queue.Empty:
+                    return None, False
+                if accept is None or _accepted(accept, msg):
+                    return msg, False
+        if self._accept is not None:
+            # A blocking read past frames this bus does not accept: wait for the next
+            # accepted one within the timeout, as a kernel-filtered socket would.
+            deadline = time.monotonic() + timeout if timeout is not None else None
+            while True:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                got, filtered = super()._recv_internal(left)
+                if got is None or _accepted(self._accept, got):
+                    return got, filtered
+                if left == 0.0:
+                    return None, False
         return super()._recv_internal(timeout)

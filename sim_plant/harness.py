@@ -18,16 +18,18 @@ from afc_embedded.config import ControllerConfig
 from afc_embedded.drives.factory import build_drive
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.clock import Clock, MonotonicClock, SimulatedClock
+from afc_embedded.runtime.controller_node import CONSUMED as CONTROLLER_CONSUMED
 from afc_embedded.runtime.controller_node import ControllerNode
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from afc_embedded.runtime.scheduler import Executor
-from afc_embedded.runtime.scorer import TruthScorer
+from afc_embedded.runtime.scorer import SCORED, TruthScorer
 from afc_embedded.runtime.supervisor_node import SupervisorNode, SupervisorScript
 from afc_embedded.runtime.trajectories import TrajectoryProvider
 from sim_plant import model
 from sim_plant.diagnosis_score import diagnosis_report
 from sim_plant.drives import build_plant
 from sim_plant.fast_virtual import FastVirtualBus
+from sim_plant.node import CONSUMED as PLANT_CONSUMED
 from sim_plant.node import PlantNode
 from sim_plant.recording import BusRecorder
 from sim_plant.scenario import load_scenario
@@ -74,9 +76,27 @@ class ClosedLoop:
         self.scenario = scenario
         self.clock: Clock = MonotonicClock() if opts.realtime else SimulatedClock()
         ch = channel or f"afc-loop-{os.getpid()}-{next(_channels)}"
-        self.buses = [FastVirtualBus(channel=ch, receive_own_messages=False) for _ in range(4)]
-        seed = opts.seed if opts.seed else (scenario.seed or 0)
         drive = opts.controller.drive
+        drive_if = build_drive(opts.controller, codecs[2])
+        # Each bus accepts what the node's kernel filters accept when it runs as a process
+        # (the command lines open their buses with them): the plant its commands (its own
+        # protocol's frames for a CiA 402 or ODrive drive: unfiltered, as its command line),
+        # the joystick module nothing, the controller its inputs and its drive's protocol,
+        # the scorer what it scores. So a frame is copied only for the nodes that read it.
+        ids = codecs[0].frame_id
+        accepts: list[frozenset[int] | None] = [
+            frozenset(ids(n) for n in PLANT_CONSUMED) if drive.kind == "afc" else None,
+            frozenset(),
+            # A recorded run logs the whole bus through the controller's frame tap.
+            None
+            if opts.record
+            else frozenset([*(ids(n) for n in CONTROLLER_CONSUMED), *drive_if.receive_ids()]),
+            frozenset(ids(n) for n in SCORED),
+        ]
+        self.buses = [
+            FastVirtualBus(channel=ch, receive_own_messages=False, accept_ids=a) for a in accepts
+        ]
+        seed = opts.seed if opts.seed else (scenario.seed or 0)
         chair = scenario.chair_params(opts.plant_params)  # the scenario's true geometry
         self.plant: PlantNode = build_plant(
             drive.kind,
@@ -99,7 +119,7 @@ class ClosedLoop:
             opts.controller,
             self.clock,
             provider,
-            drive=build_drive(opts.controller, codecs[2]),
+            drive=drive_if,
         )
         self.scorer = TruthScorer(self.buses[3], codecs[3], scored_only=True)
         self.truth = TruthMonitor(self.plant, self.controller)

@@ -130,6 +130,11 @@ def limit_axis(
     if (x - t) * (x_prev - t) < 0.0 or (x_prev == t and x != t):
         x = t
         a = (t - x_prev) / dt_s
+    # The bound wins over the jerk limit: still accelerating near the top speed when the
+    # request drops, the jerk-limited deceleration would carry x past lim.max for a step.
+    if x > lim.max or x < lim.min:
+        x = min(lim.max, max(lim.min, x))
+        a, clamped = (x - x_prev) / dt_s, clamped + 1
     return x, a, clamped
 
 

@@ -93,6 +93,10 @@ SignalValue = float | int
 class FrameClass(enum.Enum):
     """What a received frame (or a silent cycle) was."""
 
+    # Members are singletons: identity hashing gives the same dict and set behaviour as
+    # Enum's name hash, without a Python-level call on every counter update.
+    __hash__ = object.__hash__
+
     OK = "OK"
     OK_SOME_LOST = "OK_SOME_LOST"
     REPEATED = "REPEATED"
@@ -225,6 +229,18 @@ class _Message:
         self.packer: FastPacker | None = FastPacker.build(dbc)
         attributes = dbc.dbc.attributes if dbc.dbc is not None else {}
         self.signals: dict[str, _Signal] = {s.name: _Signal(source, dbc, s) for s in dbc.signals}
+        if self.packer is not None:  # the receive path's checks, made in the unpacking pass
+            self.packer.set_limits(
+                {
+                    n: (
+                        sig.is_integer,
+                        frozenset(sig.choices) if sig.choices is not None else None,
+                        sig.decode_lo,
+                        sig.decode_hi,
+                    )
+                    for n, sig in self.signals.items()
+                }
+            )
         self.multiplexer: str | None = next((s.name for s in dbc.signals if s.is_multiplexer), None)
         self.plain_signals: frozenset[str] = frozenset(
             n
@@ -524,6 +540,14 @@ class WheelchairCodec:
                 raise EncodeError(f"{name} has no signal {key!r}")
             if key in _E2E_SIGNALS:
                 raise EncodeError(f"{name}.{key} is set by the codec, not the caller")
+            # The common case without a call: a number that _physical would return as it
+            # is (in range implies finite). Everything else goes through _physical.
+            kind = type(value)
+            if (
+                (kind is float and not sig.is_integer) or (kind is int and sig.choices is None)
+            ) and sig.encode_lo <= value <= sig.encode_hi:  # type: ignore[operator]
+                values[key] = value  # type: ignore[assignment]
+                continue
             values[key] = _physical(name, sig, value)
 
         required = msg.plain_signals
@@ -606,14 +630,17 @@ class WheelchairCodec:
             counter = data[1] & 0x0F
         else:
             frame_class = FrameClass.OK
+        packer = spec.packer
+        if packer is not None:
+            # One pass: unpack, scale, then the same checks as below (packer.set_limits).
+            checked = packer.decode_checked(data)
+            if checked is None:
+                return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+            self.counters[(spec.name, frame_class)] += 1
+            return Decoded(spec.name, frame_class, True, checked, ts, counter)
         try:
             # decode_simple: no container branch; data is a bytearray, which cantools reads.
-            packer = spec.packer
-            raw = (
-                packer.decode(data)
-                if packer is not None
-                else spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
-            )
+            raw = spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
         except Exception:
             return self._reject(spec, FrameClass.DECODE_ERROR, ts)
 

@@ -60,6 +60,8 @@ _MIN_LENGTH = 2  # CRC byte + counter byte
 class E2EStatus(enum.Enum):
     """Result of one receiver check."""
 
+    __hash__ = object.__hash__  # singletons: identity hashing, no Python-level call
+
     OK = "OK"
     OK_SOME_LOST = "OK_SOME_LOST"
     REPEATED = "REPEATED"

@@ -18,19 +18,55 @@ from __future__ import annotations
 from typing import Any
 
 from cantools.database.can import Message as DbcMessage
+from cantools.database.conversion import (
+    IdentityConversion,
+    LinearConversion,
+    NamedSignalConversion,
+)
 
 PAYLOAD_BYTES = 8
+
+
+# Per signal, what a decoded value may be: (integer, allowed values or None, lowest, highest).
+Limits = tuple[bool, frozenset[int] | None, float, float]
+
+# How a field's raw integer and its physical value relate (cantools' conversion classes).
+_IDENTITY, _LINEAR, _OTHER = 0, 1, 2
+
+
+def _kind(conv: Any) -> tuple[int, Any]:
+    """The conversion that does the work (a choices wrapper delegates) and its kind.
+
+    The formulas inlined for the first two kinds are cantools' own (``IdentityConversion``:
+    the raw value, rounded to encode; ``LinearConversion``: ``raw * scale + offset`` and
+    ``round((value - offset) / scale)``); every other class keeps its method calls.
+    ``tests/unit/test_packer.py`` holds them to cantools, bit for bit.
+    """
+    inner = getattr(conv, "_conversion", None) if type(conv) is NamedSignalConversion else None
+    target = inner if inner is not None else conv
+    if type(target) is IdentityConversion and not target.is_float:
+        return _IDENTITY, target
+    if type(target) is LinearConversion and not target.is_float:
+        return _LINEAR, target
+    return _OTHER, conv
 
 
 class FastPacker:
     """``encode(raw-able values) -> bytes`` and ``decode(payload) -> dict`` for one message."""
 
-    __slots__ = ("_fields", "names")
+    __slots__ = ("_checked", "_fields", "names")
 
     def __init__(self, fields: list[tuple[str, int, int, int, Any]]) -> None:
-        # (name, start bit, mask, sign bit (0: unsigned), conversion)
-        self._fields = tuple(fields)
+        # (name, start bit, mask, sign bit (0: unsigned), kind, scale, offset, conversion)
+        rows = []
+        for name, start, mask, sign, conv in fields:
+            kind, target = _kind(conv)
+            scale = getattr(target, "scale", 1)
+            offset = getattr(target, "offset", 0)
+            rows.append((name, start, mask, sign, kind, scale, offset, conv))
+        self._fields = tuple(rows)
         self.names = frozenset(f[0] for f in fields)
+        self._checked: tuple[tuple[Any, ...], ...] | None = None
 
     @classmethod
     def build(cls, dbc: DbcMessage) -> FastPacker | None:
@@ -57,17 +93,63 @@ class FastPacker:
     def encode(self, values: dict[str, int | float]) -> bytes:
         """``values`` holds every signal of the message, already validated for range."""
         word = 0
-        for name, start, mask, _sign, conv in self._fields:
-            word |= (int(conv.numeric_scaled_to_raw(values[name])) & mask) << start
+        for name, start, mask, _sign, kind, scale, offset, conv in self._fields:
+            value = values[name]
+            if kind == _IDENTITY:
+                raw = round(value)
+            elif kind == _LINEAR:
+                raw = round((value - offset) / scale)
+            else:
+                raw = int(conv.numeric_scaled_to_raw(value))
+            word |= (raw & mask) << start
         return word.to_bytes(PAYLOAD_BYTES, "little")
 
     def decode(self, data: bytes | bytearray) -> dict[str, Any]:
         """Every signal, scaled (as cantools' ``decode_simple(..., decode_choices=False)``)."""
         word = int.from_bytes(data, "little")
         out: dict[str, Any] = {}
-        for name, start, mask, sign, conv in self._fields:
+        for name, start, mask, sign, kind, scale, offset, conv in self._fields:
             raw = (word >> start) & mask
             if sign and raw & sign:
                 raw -= mask + 1
-            out[name] = conv.raw_to_scaled(raw, False)
+            if kind == _IDENTITY:
+                out[name] = raw
+            elif kind == _LINEAR:
+                out[name] = raw * scale + offset
+            else:
+                out[name] = conv.raw_to_scaled(raw, False)
+        return out
+
+    def set_limits(self, limits: dict[str, Limits]) -> None:
+        """What :meth:`decode_checked` accepts, per signal: (integer, allowed values or None,
+        lowest, highest). Given once by the codec, which owns these rules."""
+        self._checked = tuple(f + limits[f[0]] for f in self._fields)
+
+    def decode_checked(self, data: bytes | bytearray) -> dict[str, int | float] | None:
+        """:meth:`decode`, then each value as ``int`` (integer signals) or ``float``, or None
+        if one is outside its limits: one pass over the fields, for the receive path."""
+        checked = self._checked
+        assert checked is not None, "set_limits first"
+        word = int.from_bytes(data, "little")
+        out: dict[str, int | float] = {}
+        for name, start, mask, sign, kind, scale, offset, conv, integer, allowed, lo, hi in checked:
+            raw = (word >> start) & mask
+            if sign and raw & sign:
+                raw -= mask + 1
+            value: int | float
+            if kind == _IDENTITY:
+                value = raw
+            elif kind == _LINEAR:
+                value = raw * scale + offset
+            else:
+                value = conv.raw_to_scaled(raw, False)
+            if integer:
+                value = int(value)
+                if allowed is not None and value not in allowed:
+                    return None
+            else:
+                value = float(value)  # finite: a bounded integer times a finite scale
+            if not lo <= value <= hi:
+                return None
+            out[name] = value
         return out

@@ -199,6 +199,8 @@ class ControllerNode:
         )
         # Looked up once: the control tick reads its own stats every period.
         self._control_task = self.scheduler.task("control")
+        # Only a drive with its own protocol (CiA 402, ODrive) is shown every frame first.
+        self._own_protocol = type(self.drive_if).intercept is not DriveAdapter.intercept
 
     # ----------------------------------------------------------------- the control tick
     def _control_tick(self, now_ns: int) -> None:
@@ -237,7 +239,8 @@ class ControllerNode:
             self._foreign,
             self.counters,
             self.frame_tap,
-            lambda m: self._intercept(m, now_ns),
+            (lambda m: drv.intercept(m, now_ns)) if self._own_protocol else None,
+            self.bus_health.on_error_frame,
         )
         for d in got.accepted:
             assert d.name is not None  # drain returns accepted frames only
@@ -259,12 +262,6 @@ class ControllerNode:
             self._bus_error(f"receive failed: {got.error}")
         elif got.full:
             self.counters.rx_backlog += 1
-
-    def _intercept(self, msg: can.Message, now_ns: int) -> bool:
-        if msg.is_error_frame:
-            self.bus_health.on_error_frame(msg)
-            return False  # the codec still classifies and counts it
-        return self.drive_if.intercept(msg, now_ns)
 
     def _on_encoders(self, sample: WheelSample, now_ns: int) -> None:
         if not self.encoders.fresh(now_ns) and self.odometry.counts is not None:

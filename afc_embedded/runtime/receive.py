@@ -34,6 +34,7 @@ def drain(
     counters: RxCounters,
     tap: Callable[[can.Message], None] | None = None,
     intercept: Callable[[can.Message], bool] | None = None,
+    on_error: Callable[[can.Message], None] | None = None,
 ) -> Drained:
     """Read what is queued now; return the accepted frames in arrival order.
 
@@ -42,6 +43,8 @@ def drain(
     receiver state: kernel filters exist only on SocketCAN, and python-can's software
     filter would end a ``recv(timeout=0.0)`` read at the first non-matching frame.
     ``intercept`` (a drive adapter's own protocol) sees each frame first; True consumes it.
+    ``on_error`` sees each error frame instead of ``intercept`` (the frame is then still
+    classified and counted by the codec).
     """
     out = Drained()
     for _ in range(MAX_FRAMES_PER_TICK):
@@ -55,7 +58,9 @@ def drain(
         counters.frames_received += 1
         if tap is not None:
             tap(msg)
-        if intercept is not None and intercept(msg):
+        if on_error is not None and msg.is_error_frame:
+            on_error(msg)
+        elif intercept is not None and intercept(msg):
             continue
         if msg.arbitration_id in foreign and not msg.is_error_frame:
             counters.frames_foreign += 1

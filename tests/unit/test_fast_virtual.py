@@ -188,3 +188,92 @@ def test_blocking_read_waits_for_a_frame_from_another_thread() -> None:
     finally:
         rx.shutdown()
         tx.shutdown()
+
+
+# --------------------------------------------------------------- accept_ids: kernel-like filter
+def _frame(i: int, **kw: bool) -> can.Message:
+    return can.Message(arbitration_id=i, is_extended_id=False, data=[i & 0xFF], **kw)
+
+
+def test_accept_ids_queues_only_those_ids_and_error_frames() -> None:
+    ch = _channel()
+    tx = FastVirtualBus(channel=ch, receive_own_messages=False)
+    rx = FastVirtualBus(channel=ch, receive_own_messages=False, accept_ids=[0x20])
+    everyone = FastVirtualBus(channel=ch, receive_own_messages=False)
+    try:
+        for i in (0x10, 0x20, 0x30, 0x20):
+            tx.send(_frame(i))
+        tx.send(_frame(0x7F, is_error_frame=True))
+        tx.send(can.Message(arbitration_id=0x20, is_extended_id=True, data=[1]))
+        assert rx.queue.qsize() == 3  # never queued: 0x10, 0x30 and the extended 0x20
+        got = [rx.recv(timeout=0.0) for _ in range(4)]
+        assert [(m.arbitration_id, m.is_error_frame) for m in got if m is not None] == [
+            (0x20, False),
+            (0x20, False),
+            (0x7F, True),
+        ]
+        assert got[3] is None
+        # A bus without accept_ids still gets every frame.
+        n = 0
+        while everyone.recv(timeout=0.0) is not None:
+            n += 1
+        assert n == 6
+    finally:
+        for bus in (tx, rx, everyone):
+            bus.shutdown()
+
+
+def test_accept_ids_skips_a_plain_senders_frame_without_ending_the_read() -> None:
+    # A plain virtual bus queues everything; the filtered bus reads past the others to the
+    # next accepted frame, as a kernel-filtered socket never sees them.
+    ch = _channel()
+    plain = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    rx = FastVirtualBus(channel=ch, receive_own_messages=False, accept_ids={0x20})
+    try:
+        for i in (0x10, 0x11, 0x20):
+            plain.send(_frame(i))
+        m = rx.recv(timeout=0.0)
+        assert m is not None and m.arbitration_id == 0x20
+        assert rx.recv(timeout=0.0) is None
+        plain.send(_frame(0x10))
+        assert rx.recv(timeout=0.05) is None  # a blocking read does not return it either
+    finally:
+        plain.shutdown()
+        rx.shutdown()
+
+
+def test_accept_ids_needs_the_unbounded_queue() -> None:
+    with pytest.raises(ValueError, match="rx_queue_size"):
+        FastVirtualBus(channel=_channel(), rx_queue_size=10, accept_ids=[1])
+
+
+def test_the_closed_loops_buses_accept_what_the_command_lines_filters_accept() -> None:
+    # The in-process loop stands for the nodes' processes: each bus accepts exactly the ids
+    # of the kernel filters that node's command line opens its bus with.
+    from afc_embedded.config import ControllerConfig
+    from afc_embedded.drives.factory import build_drive, drive_filters
+    from afc_embedded.protocol.codec import WheelchairCodec
+    from afc_embedded.runtime.controller_node import CONSUMED
+    from sim_plant.harness import ClosedLoop, LoopOptions
+    from sim_plant.node import CONSUMED as PLANT_CONSUMED
+
+    codec = WheelchairCodec.from_dbc()
+    for kind in ("afc", "odrive"):
+        cfg = ControllerConfig()
+        if kind != "afc":
+            from dataclasses import replace
+
+            cfg = replace(cfg, drive=replace(cfg.drive, kind=kind))
+        loop = ClosedLoop(LoopOptions(controller=cfg, duration_s=0.1))
+        try:
+            plant_bus, joystick_bus, controller_bus, _ = loop.buses
+            filters = codec.receive_filters(CONSUMED) + drive_filters(build_drive(cfg, codec))
+            assert controller_bus._accept == frozenset(f["can_id"] for f in filters)
+            assert joystick_bus._accept == frozenset()  # its command line: can_filters=[]
+            if kind == "afc":
+                plant = {f["can_id"] for f in codec.receive_filters(PLANT_CONSUMED)}
+                assert plant_bus._accept == plant
+            else:
+                assert plant_bus._accept is None  # a simulated drive's own protocol
+        finally:
+            loop.close()

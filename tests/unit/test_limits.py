@@ -114,6 +114,17 @@ def test_output_within_limits_for_any_finite_request(
     assert (abs(cmd.v_mps) + B * abs(cmd.omega_radps)) / R <= 6.0 + 1e-9
 
 
+def test_top_speed_holds_when_the_request_drops_while_still_accelerating() -> None:
+    # Found by the property test above: at 1.6875 m/s, still accelerating at 1.0 m/s^2,
+    # a request of 0 must not carry the jerk-limited output past the 1.7 m/s maximum.
+    s = LimiterState(1.6875, 1.0, 0.0, 0.0)
+    for _ in range(5):
+        s, cmd, clamped = limit_body(s, BodyCommand(0.0, 0.0), P, DT, R, B)
+        assert cmd.v_mps <= 1.7
+    assert clamped >= 1
+    assert s.v < 1.6875  # and it does come down
+
+
 def test_non_finite_request_asks_for_zero() -> None:
     s = LimiterState(v=0.05)
     _, cmd, _ = limit_body(s, BodyCommand(math.nan, math.inf), P, DT, R, B)
