@@ -79,6 +79,8 @@ class FastVirtualBus(VirtualBus):
         accept_ids: Collection[int] | None = None,
         **kwargs: Any,
     ) -> None:
+        if accept_ids is not None and rx_queue_size != 0:  # before joining the channel
+            raise ValueError("accept_ids needs the unbounded receive queue (rx_queue_size=0)")
         super().__init__(
             channel=channel,
             receive_own_messages=receive_own_messages,
@@ -86,8 +88,6 @@ class FastVirtualBus(VirtualBus):
             **kwargs,
         )
         self._accept = None if accept_ids is None else frozenset(accept_ids)
-        if accept_ids is not None and rx_queue_size != 0:
-            raise ValueError("accept_ids needs the unbounded receive queue (rx_queue_size=0)")
         if rx_queue_size == 0:  # unbounded: a SimpleQueue has the same put/get behaviour
             fast = _RxQueue(self._accept)
             with channels_lock:
@@ -145,6 +145,6 @@ class FastVirtualBus(VirtualBus):
                 got, filtered = super()._recv_internal(left)
                 if got is None or _accepted(self._accept, got):
                     return got, filtered
-                if left == 0.0:
-                    return None, False
+                if left == 0.0:  # out of time: what is already queued, without waiting
+                    return self._recv_internal(0.0)
         return super()._recv_internal(timeout)

@@ -28,10 +28,17 @@ COUNT_MODULUS = 1 << 24
 
 @dataclass(frozen=True, slots=True)
 class WheelSample:
-    """One feedback sample: cumulative wheel counts and the feedback periods since the last."""
+    """One feedback sample: cumulative wheel counts and the feedback periods since the last.
+
+    ``exact``: the periods come from a sequence number the sender puts in the frame (this
+    project's E2E counter). Without one (CiA 402 and ODrive feedback) they are inferred from
+    receive times, and a sender or receiver late by half a period or more can make them
+    one off: the plausibility check then allows for that (``runtime/plausibility.py``).
+    """
 
     counts: tuple[int, int]
     steps: int = 1
+    exact: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,7 +167,7 @@ class FeedbackSamples:
         total = steps_between(self._base_ns, now_ns, self.period_s)
         steps = [max(1, total - (len(batch) - 1))] + [1] * (len(batch) - 1)
         self._samples[self._first :] = [
-            WheelSample(s.counts, n) for s, n in zip(batch, steps, strict=True)
+            WheelSample(s.counts, n, exact=False) for s, n in zip(batch, steps, strict=True)
         ]
 
     def take(self) -> list[WheelSample]:

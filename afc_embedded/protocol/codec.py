@@ -631,14 +631,14 @@ class WheelchairCodec:
         else:
             frame_class = FrameClass.OK
         packer = spec.packer
-        if packer is not None:
-            # One pass: unpack, scale, then the same checks as below (packer.set_limits).
-            checked = packer.decode_checked(data)
-            if checked is None:
-                return self._reject(spec, FrameClass.DECODE_ERROR, ts)
-            self.counters[(spec.name, frame_class)] += 1
-            return Decoded(spec.name, frame_class, True, checked, ts, counter)
         try:
+            if packer is not None:
+                # One pass: unpack, scale, then the same checks as below (set_limits).
+                checked = packer.decode_checked(data)
+                if checked is None:
+                    return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+                self.counters[(spec.name, frame_class)] += 1
+                return Decoded(spec.name, frame_class, True, checked, ts, counter)
             # decode_simple: no container branch; data is a bytearray, which cantools reads.
             raw = spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
         except Exception:

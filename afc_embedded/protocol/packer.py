@@ -15,6 +15,7 @@ test_packer.py`` checks it against cantools, bit for bit, on every message it ac
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from cantools.database.can import Message as DbcMessage
@@ -86,6 +87,14 @@ class FastPacker:
                 raw = conv.numeric_scaled_to_raw(bound)
                 if not lo_raw <= raw <= hi_raw:
                     return None  # a range the bits cannot hold: cantools raises, keep it
+            for raw in (lo_raw, hi_raw):
+                # A scale so large that a raw value overflows: cantools' path and the
+                # codec's NOT_FINITE / DECODE_ERROR handling stay.
+                try:
+                    if not math.isfinite(float(conv.raw_to_scaled(raw, False))):  # type: ignore[arg-type]
+                        return None
+                except OverflowError:
+                    return None
             sign = 1 << (s.length - 1) if s.is_signed else 0
             fields.append((s.name, s.start, mask, sign, conv))
         return cls(fields)
@@ -148,7 +157,7 @@ class FastPacker:
                 if allowed is not None and value not in allowed:
                     return None
             else:
-                value = float(value)  # finite: a bounded integer times a finite scale
+                value = float(value)  # finite: build() refuses scales that overflow
             if not lo <= value <= hi:
                 return None
             out[name] = value

@@ -50,6 +50,7 @@ from afc_embedded.runtime.plausibility import (
     PlausibilityState,
     Verdict,
     check_sample,
+    inexact_alternative,
 )
 from afc_embedded.runtime.ports import Port
 from afc_embedded.runtime.receive import drain
@@ -282,10 +283,16 @@ class ControllerNode:
             self.diagnosis.gyro_weight,
         )
         if not first:
-            self._check_plausibility(now_ns, dt_s)
+            # An interval inferred from receive times may be one period off (WheelSample):
+            # one period less after a gap (a late tick), one more for a single period (a
+            # sender that caught up two periods in one frame).
+            alt = () if sample.exact else (inexact_alternative(steps) * self._enc_cycle_s,)
+            self._check_plausibility(now_ns, dt_s, alt)
         self.encoders.put({"LeftCount": counts[0], "RightCount": counts[1]}, now_ns)
 
-    def _check_plausibility(self, now_ns: int, dt_s: float) -> None:
+    def _check_plausibility(
+        self, now_ns: int, dt_s: float, alt_dt_s: tuple[float, ...] = ()
+    ) -> None:
         o = self.odometry
         gyro = float(self.gyro.values["YawRate"]) if self.gyro.fresh(now_ns) else None
         self._plaus, verdict = check_sample(
@@ -295,6 +302,7 @@ class ControllerNode:
             dt_s,
             gyro,
             self.last_volts,
+            alt_dt_s,
         )
         if verdict is Verdict.OK:
             return

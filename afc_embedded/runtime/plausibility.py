@@ -8,7 +8,15 @@ against three independent witnesses before the node acts on it:
 2. **Acceleration bound** (``max_wheel_accel_radps2``): the change of wheel speed between
    two samples cannot exceed what the motor at its current limit can produce. A frozen
    encoder at speed (speed drops to 0 in one period), a sign flip (speed reverses in one
-   period) and a count jump all break it at the first sample.
+   period) and a count jump all break it at the first sample. Feedback without a sequence
+   number (CiA 402, ODrive) has its interval inferred from receive times, which a late
+   sender or receiver can make one period off: halving or doubling the speed of that one
+   sample, a spurious acceleration of about 50 times the wheel speed that stopped the chair
+   at 1.2 rad/s. For such a sample the bound is also checked at the one other interval it
+   may span (``inexact_alternative``: one period less after a gap, two periods for one)
+   and passes if either fits. The counts themselves are exact, so a reversal and a jump
+   still break it at once; a frozen encoder breaks it from 1.2 rad/s instead of 0.6 (0
+   over two periods), below that the gyro and effort checks catch it.
 3. **Gyro cross-check** (``yaw_rate_tolerance_radps`` for ``yaw_rate_persist_s``): the yaw
    rate the encoders imply, (omega_r - omega_l) r / 2b, must agree with the gyro. This
    catches a stuck or reversed encoder at speeds too low for the acceleration bound.
@@ -72,6 +80,13 @@ class PlausibilityState:
     effort_bad_s: tuple[float, float] = (0.0, 0.0)
 
 
+def inexact_alternative(steps: int) -> int:
+    """The other interval, in periods, that a receive-time interval of ``steps`` may really
+    be: one less after a gap (a late receiver), two for a single period (a sender that
+    caught up two periods in one frame)."""
+    return steps - 1 if steps >= 2 else 2
+
+
 def check_sample(
     p: PlausibilityParams,
     s: PlausibilityState,
@@ -79,18 +94,31 @@ def check_sample(
     dt_s: float,
     gyro_radps: float | None,
     volts: tuple[float, float],
+    alt_dt_s: tuple[float, ...] = (),
 ) -> tuple[PlausibilityState, Verdict]:
     """Check one encoder sample (wheel speeds over ``dt_s``) against the previous one, the
     latest gyro rate (None: no fresh gyro, cross-check skipped) and the last command
-    (``volts``: volts, or wheel-speed targets in rad/s when ``p.speed_command``)."""
+    (``volts``: volts, or wheel-speed targets in rad/s when ``p.speed_command``).
+
+    ``alt_dt_s``: other intervals the sample may really span (an interval inferred from
+    receive times); the acceleration bound uses the one that fits the previous sample best,
+    and that interval's speeds are remembered for the next check.
+    """
     wl, wr = wheels
     if not (math.isfinite(wl) and math.isfinite(wr)):
         return s, Verdict.OVERSPEED
     if max(abs(wl), abs(wr)) > p.max_wheel_speed_radps:
         return PlausibilityState(wheels, s.yaw_bad_s, s.effort_bad_s), Verdict.OVERSPEED
     verdict = Verdict.OK
+    seen = wheels
     if s.last_wheels is not None and dt_s > 0.0:
-        accel = max(abs(wl - s.last_wheels[0]), abs(wr - s.last_wheels[1])) / dt_s
+        l0, r0 = s.last_wheels
+        accel = max(abs(wl - l0), abs(wr - r0)) / dt_s
+        for dt in alt_dt_s:  # the same counts over another interval
+            k = dt_s / dt
+            a = max(abs(wl * k - l0), abs(wr * k - r0)) / dt
+            if a < accel:
+                accel, seen = a, (wl * k, wr * k)
         if accel > p.max_wheel_accel_radps2:
             verdict = Verdict.ACCELERATION
     yaw_bad = 0.0
@@ -110,5 +138,5 @@ def check_sample(
         timers.append(t)
         if verdict is Verdict.OK and t >= p.effort_persist_s - _EPS_S:
             verdict = Verdict.STALLED if stalled else Verdict.REVERSED
-    new = PlausibilityState(wheels, yaw_bad, (timers[0], timers[1]))
+    new = PlausibilityState(seen, yaw_bad, (timers[0], timers[1]))
     return new, verdict

@@ -78,6 +78,14 @@ TRIAL_K = 8.0  # the time scale of the measurement run itself
 # 180 ms is tolerated by the default budget.
 K_FLOOR = 6.0
 ARM_S, WARMUP_S, DRIVE_S = 0.3, 0.3, 2.0  # node time: arm, settle, then measure
+# A drive with its own protocol is configured and enabled first (SDO set-up, NMT start, the
+# CiA 402 enable sequence; the ODrive closed-loop request): under a CPU hog one CiA 402
+# measurement was not yet RUNNING 0.6 s after start (DISARMED/NONE). It settles for longer.
+WARMUP_OWN_PROTOCOL_S = 1.0
+# The plant process keeps running this long after its own window, so that a controller that
+# started later never sees its feedback end inside the controller's window (one CiA 402
+# measurement stopped on ENCODER_STALE at the end of its window).
+PLANT_TAIL_S = 1.0
 ENV = "AFC_VCAN_TIME_SCALE"
 _DEFAULTS = ControllerConfig()
 # The measurement run only (never the run under test): lenient watchdogs and overrun budget,
@@ -183,18 +191,32 @@ def _cfg(drive: str) -> ControllerConfig:
     return replace(MEASUREMENT_CONFIG, drive=lenient).validate("calibration")
 
 
-def _window(ex: Executor, sched: FixedRateScheduler, ticks: Callable[[], int]) -> dict[str, Any]:
+def _settle_s(drive: str) -> float:
+    return ARM_S + (WARMUP_S if drive == "afc" else WARMUP_OWN_PROTOCOL_S)
+
+
+def _window(
+    ex: Executor,
+    sched: FixedRateScheduler,
+    ticks: Callable[[], int],
+    settle_s: float,
+    tail_s: float = 0.0,
+) -> dict[str, Any]:
     """Freeze the heap as a node process does before its loop, run the arming and settling
-    time, then measure one driving window: CPU s, ticks and the worst activation's CPU s."""
+    time, then measure one driving window (CPU s, ticks and the worst activation's CPU s),
+    then go on for ``tail_s`` unmeasured."""
     prepare_for_realtime().stop()
     t0 = ex.clock.now_ns()
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S) * 1e9))
+    ex.run(until_ns=t0 + int(settle_s * 1e9))
     costs: list[Activation] = []
     _timed(sched, costs)
     c0, n0 = _cpu_s(), ticks()
-    ex.run(until_ns=t0 + int((ARM_S + WARMUP_S + DRIVE_S) * 1e9))
+    ex.run(until_ns=t0 + int((settle_s + DRIVE_S) * 1e9))
+    out = {"cpu_s": _cpu_s() - c0, "ticks": ticks() - n0}
     worst = sorted(costs, reverse=True)[:WORST_KEPT]
-    return {"cpu_s": _cpu_s() - c0, "ticks": ticks() - n0, "worst": worst}
+    if tail_s > 0.0:  # its activations land in ``costs`` too late to count
+        ex.run(until_ns=t0 + int((settle_s + DRIVE_S + tail_s) * 1e9))
+    return {**out, "worst": worst}
 
 
 def _plant_child(channel: str, drive: str, wfd: int) -> None:
@@ -208,7 +230,7 @@ def _plant_child(channel: str, drive: str, wfd: int) -> None:
     faults = load_scenario("fault-free").fault_set(params)
     plant = build_plant(drive, bus, codec, params, faults, initial_pose=pose)
     ex = Executor(ScaledClock(TRIAL_K), [plant.scheduler])
-    out = _window(ex, plant.scheduler, lambda: plant.counters.ticks)
+    out = _window(ex, plant.scheduler, lambda: plant.counters.ticks, _settle_s(drive), PLANT_TAIL_S)
     bus.shutdown()
     os.write(wfd, json.dumps(out).encode())
 
@@ -225,7 +247,7 @@ def _controller_child(channel: str, drive_kind: str, wfd: int) -> None:
     ctl = ControllerNode(bus, codec, cfg, clock, TrajectoryProvider(cfg), drive=drive)
     sup = SupervisorNode(sup_bus, sup_codec, SupervisorScript(ARM_S))
     ex = Executor(clock, [sup.scheduler, ctl.scheduler])
-    out = _window(ex, ctl.scheduler, lambda: ctl.counters.ticks)
+    out = _window(ex, ctl.scheduler, lambda: ctl.counters.ticks, _settle_s(drive_kind))
     out["state"] = f"{ctl.lifecycle.state.name}/{ctl.lifecycle.reason.name}"
     ctl.shutdown()
     bus.shutdown()

@@ -237,14 +237,45 @@ def test_accept_ids_skips_a_plain_senders_frame_without_ending_the_read() -> Non
         assert rx.recv(timeout=0.0) is None
         plain.send(_frame(0x10))
         assert rx.recv(timeout=0.05) is None  # a blocking read does not return it either
+        # ... and reads past it to an accepted frame queued behind, however short the wait.
+        plain.send(_frame(0x10))
+        plain.send(_frame(0x20))
+        m = rx.recv(timeout=1e-7)
+        assert m is not None and m.arbitration_id == 0x20
     finally:
         plain.shutdown()
         rx.shutdown()
 
 
-def test_accept_ids_needs_the_unbounded_queue() -> None:
+def test_accept_ids_blocking_read_without_timeout_waits_for_an_accepted_frame() -> None:
+    import threading
+
+    ch = _channel()
+    plain = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+    rx = FastVirtualBus(channel=ch, receive_own_messages=False, accept_ids={0x20})
+    try:
+
+        def later() -> None:
+            plain.send(_frame(0x10))
+            plain.send(_frame(0x20))
+
+        t = threading.Timer(0.05, later)
+        t.start()
+        m = rx.recv(timeout=None)
+        t.join()
+        assert m is not None and m.arbitration_id == 0x20
+    finally:
+        plain.shutdown()
+        rx.shutdown()
+
+
+def test_accept_ids_needs_the_unbounded_queue_and_a_refused_bus_leaves_nothing() -> None:
+    from can.interfaces.virtual import channels
+
+    ch = _channel()
     with pytest.raises(ValueError, match="rx_queue_size"):
-        FastVirtualBus(channel=_channel(), rx_queue_size=10, accept_ids=[1])
+        FastVirtualBus(channel=ch, rx_queue_size=10, accept_ids=[1])
+    assert ch not in channels  # no half-built bus left on the channel
 
 
 def test_the_closed_loops_buses_accept_what_the_command_lines_filters_accept() -> None:
@@ -258,7 +289,7 @@ def test_the_closed_loops_buses_accept_what_the_command_lines_filters_accept() -
     from sim_plant.node import CONSUMED as PLANT_CONSUMED
 
     codec = WheelchairCodec.from_dbc()
-    for kind in ("afc", "odrive"):
+    for kind in ("afc", "odrive", "cia402"):
         cfg = ControllerConfig()
         if kind != "afc":
             from dataclasses import replace
@@ -271,9 +302,26 @@ def test_the_closed_loops_buses_accept_what_the_command_lines_filters_accept() -
             assert controller_bus._accept == frozenset(f["can_id"] for f in filters)
             assert joystick_bus._accept == frozenset()  # its command line: can_filters=[]
             if kind == "afc":
-                plant = {f["can_id"] for f in codec.receive_filters(PLANT_CONSUMED)}
+                plant = frozenset(f["can_id"] for f in codec.receive_filters(PLANT_CONSUMED))
                 assert plant_bus._accept == plant
             else:
                 assert plant_bus._accept is None  # a simulated drive's own protocol
         finally:
             loop.close()
+
+
+def test_a_recorded_loop_logs_the_whole_bus(tmp_path: Path) -> None:
+    # With --log the controller's frame tap writes the log: its bus then reads every frame
+    # (the plant's truth too), so the log holds what a bus monitor would.
+    from sim_plant.harness import ClosedLoop, LoopOptions
+
+    loop = ClosedLoop(LoopOptions(duration_s=0.1, record=str(tmp_path / "run.blf")))
+    try:
+        assert loop.buses[2]._accept is None
+    finally:
+        loop.close()
+    loop = ClosedLoop(LoopOptions(duration_s=0.1))
+    try:
+        assert loop.buses[2]._accept is not None
+    finally:
+        loop.close()

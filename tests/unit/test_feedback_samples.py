@@ -23,7 +23,7 @@ def test_on_time_samples_are_one_period_each() -> None:
 def test_backlog_of_one_tick_shares_the_gap() -> None:
     fs = FeedbackSamples(0.010)
     fs.add((0, 0), 0)
-    assert fs.take() == [WheelSample((0, 0), 1)]
+    assert fs.take() == [WheelSample((0, 0), 1, exact=False)]
     # The tick at 20 ms was late: frames of 10 ms and 20 ms both drained at 20 ms.
     fs.add((10, 10), 20 * MS)
     fs.add((20, 20), 20 * MS)
@@ -45,3 +45,13 @@ def test_a_single_late_sample_keeps_the_whole_gap() -> None:
     fs.add((0, 0), 0)
     fs.add((30, 30), 30 * MS)
     assert [s.steps for s in fs.take()] == [1, 3]
+
+
+def test_receive_time_intervals_are_marked_inexact() -> None:
+    # Only a sender's sequence number makes an interval exact (this project's E2E counter).
+    fs = FeedbackSamples(0.010)
+    fs.add((0, 0), 0)
+    fs.add((10, 10), 20 * MS)
+    fs.add((20, 20), 20 * MS)
+    assert [s.exact for s in fs.take()] == [False, False, False]
+    assert WheelSample((0, 0)).exact

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import math
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -118,10 +119,14 @@ def test_top_speed_holds_when_the_request_drops_while_still_accelerating() -> No
     # Found by the property test above: at 1.6875 m/s, still accelerating at 1.0 m/s^2,
     # a request of 0 must not carry the jerk-limited output past the 1.7 m/s maximum.
     s = LimiterState(1.6875, 1.0, 0.0, 0.0)
+    s, cmd, _ = limit_body(s, BodyCommand(0.0, 0.0), P, DT, R, B)
+    # The jerk limit alone would give 1.6875 + (1.0 - 10 x 0.05) x 0.05 = 1.7125 m/s: the
+    # bound wins, and the applied acceleration is what reaching it takes.
+    assert cmd.v_mps == 1.7
+    assert s.a_v == pytest.approx((1.7 - 1.6875) / DT)
     for _ in range(5):
-        s, cmd, clamped = limit_body(s, BodyCommand(0.0, 0.0), P, DT, R, B)
+        s, cmd, _ = limit_body(s, BodyCommand(0.0, 0.0), P, DT, R, B)
         assert cmd.v_mps <= 1.7
-    assert clamped >= 1
     assert s.v < 1.6875  # and it does come down
 
 

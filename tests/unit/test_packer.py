@@ -73,3 +73,24 @@ def test_codec_round_trip_through_the_packer() -> None:
     m = tx.encode("WheelEncoders", {"LeftCount": (1 << 24) - 1, "RightCount": 0})
     d = rx.decode(m)
     assert (d.signals["LeftCount"], d.signals["RightCount"]) == ((1 << 24) - 1, 0)
+
+
+def test_a_scale_that_can_overflow_keeps_cantools_path() -> None:
+    # raw 2 x 1e308 overflows a float (cantools keeps such a scale as an integer): the codec
+    # must still see the value and reject the frame, so the packer refuses such a message
+    # (a custom --dbc could hold one).
+    dbc = """VERSION ""
+BS_:
+BU_: A B
+BO_ 256 Huge: 8 A
+ SG_ Big : 0|16@1+ (1e308,0) [0|1e308] "" B
+"""
+    db = cantools.database.load_string(dbc, "dbc")
+    assert isinstance(db, cantools.database.can.Database)
+    assert FastPacker.build(db.get_message_by_name("Huge")) is None
+    inf = cantools.database.load_string(dbc.replace("(1e308,0)", "(1.5e308,0)"), "dbc")
+    assert isinstance(inf, cantools.database.can.Database)
+    assert FastPacker.build(inf.get_message_by_name("Huge")) is None
+    sane = cantools.database.load_string(dbc.replace("1e308", "0.5"), "dbc")
+    assert isinstance(sane, cantools.database.can.Database)
+    assert FastPacker.build(sane.get_message_by_name("Huge")) is not None
