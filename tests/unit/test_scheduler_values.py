@@ -37,7 +37,7 @@ def test_name_tasks_and_started_flag() -> None:
     assert (a.next_deadline_ns, b.next_deadline_ns) == (100 * MS, 105 * MS)
     assert s.next_deadline_ns() == 100 * MS
     assert s.task("b") is b
-    with pytest.raises(KeyError):
+    with pytest.raises(KeyError, match="'c'"):
         s.task("c")
 
 
@@ -71,13 +71,13 @@ def test_period_statistics_from_the_start_times() -> None:
     t = PeriodicTask("t", 10 * MS, _noop)
     s = FixedRateScheduler("n", [t])
     s.start(0)
-    for at in (0, 10 * MS, 21 * MS, 30 * MS):  # one activation 1 ms late
+    for at in (0, 12 * MS, 20 * MS, 30 * MS):  # periods 12, 8, 10 ms: the last is no extreme
         clock.sleep_until(at)
         s.run_due(clock)
     st = t.stats
     assert st.runs == 4 and st.last_start_ns == 30 * MS
     assert st.period_sum_ns == 30 * MS
-    assert (st.period_min_ns, st.period_max_ns) == (9 * MS, 11 * MS)
+    assert (st.period_min_ns, st.period_max_ns) == (8 * MS, 12 * MS)
     assert st.period_mean_s == pytest.approx(0.010)
     assert st.overruns == 0
 
@@ -114,6 +114,10 @@ def test_each_lost_activation_is_one_overrun_and_the_grid_is_kept() -> None:
     assert t.stats.overruns == 2
     assert t.next_deadline_ns == 30 * MS  # the next one on the grid, not 25 + 10 ms
     assert s.overruns() == 2
+    # The count accumulates: the node's overrun budget reads its growth per tick.
+    clock.sleep_until(30 * MS)
+    s.run_due(clock)  # ends at 55 ms: 40 and 50 lost
+    assert t.stats.overruns == 4 and t.next_deadline_ns == 60 * MS
 
 
 def test_a_tick_just_inside_its_period_is_no_overrun() -> None:
