@@ -8,29 +8,20 @@ with "wheel acceleration above the physical limit" while driving at about 1.2 ra
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from afc_embedded.runtime.plausibility import (
-    PlausibilityParams,
     PlausibilityState,
     Verdict,
     check_sample,
     inexact_alternative,
 )
+from tests.unit.test_plausibility import P as DEFAULTS
 
-P = PlausibilityParams(
-    wheel_radius_m=0.30,
-    half_track_m=0.30,
-    max_wheel_speed_radps=8.0,
-    max_wheel_accel_radps2=60.0,
-    yaw_rate_tolerance_radps=0.25,
-    yaw_rate_persist_s=0.10,
-    effort_volts=12.0,
-    stall_speed_radps=0.2,
-    effort_persist_s=0.20,
-    effort_speed_radps=0.5,
-    speed_command=True,
-)
+# The documented defaults, behind a velocity drive (the commands are wheel-speed targets).
+P = replace(DEFAULTS, speed_command=True)
 T = 0.01
 V = 1.5  # rad/s, both wheels: straight driving
 CMD = (V, V)
