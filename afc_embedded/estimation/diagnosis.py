@@ -247,17 +247,25 @@ class DiagnosisBank:
         return q
 
     # ------------------------------------------------------------------ the tick
-    def step(self, counts: tuple[int, int] | None, yaw_rate_radps: float | None) -> BankOutput:
+    def step(
+        self, counts: tuple[int, int] | None, yaw_rate_radps: float | None, periods: int = 1
+    ) -> BankOutput:
         """One control tick: the newest encoder counts and gyro rate, or None if none came.
 
-        A missing or non-finite sample breaks the row history (no row across a gap).
+        ``periods``: the feedback periods the counts span since the previous ones (more than
+        one when a frame came a tick late and two arrived together). A row needs three
+        samples one period apart and the gyro of the middle one, so a missing or non-finite
+        sample, or counts over more than one period, only move the wheel angles on and
+        break the row history (no row across a gap). Without this, one frame in twenty a
+        tick late named a flat tyre on the wrong wheel.
         """
         p = self.p
+        advanced = counts is not None and self._advance(counts, periods)
         ok = (
-            counts is not None
+            advanced
+            and periods == 1
             and yaw_rate_radps is not None
             and math.isfinite(yaw_rate_radps)
-            and self._advance(counts)
         )
         if not ok:
             self._hist = _History()
@@ -296,7 +304,7 @@ class DiagnosisBank:
         self._out = self._output()
         return self._out
 
-    def _advance(self, counts: tuple[int, int]) -> bool:
+    def _advance(self, counts: tuple[int, int], periods: int = 1) -> bool:
         p = self.p
         if self._last_counts is None:
             self._last_counts = counts
@@ -304,7 +312,7 @@ class DiagnosisBank:
         dl = wrapped_delta(counts[0], self._last_counts[0], p.count_modulus) * self._k_scale
         dr = wrapped_delta(counts[1], self._last_counts[1], p.count_modulus) * self._k_scale
         self._last_counts = counts
-        lim = p.max_wheel_speed_radps * p.control_period_s
+        lim = p.max_wheel_speed_radps * p.control_period_s * max(periods, 1)
         if abs(dl) > lim or abs(dr) > lim:
             # The encoder check of the node rejects this sample too: never a row from it.
             self.rows_gated += 1

@@ -137,6 +137,9 @@ class ControllerNode:
         self.cascade: TrackingCascade = self.laws[self.active_law]
         self.cascade_state: CascadeState = self.cascade.initial_state()
         self.diagnosis = DiagnosisTask(config)
+        # What the last drain brought, per stream: the bank pairs samples one period apart.
+        self._rx_enc_periods = 0
+        self._rx_gyro_frames = 0
         self._dt_s = r.control_period_s
         self._enc_cycle_s = self.drive_if.feedback_period_s
         self._arm_ns = 0
@@ -209,7 +212,9 @@ class ControllerNode:
         # A trip raised after last tick's lifecycle step (a frame we could not encode) is
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
-        self.diagnosis.tick(now_ns, self.encoders, self.gyro)
+        self.diagnosis.tick(
+            now_ns, self.encoders, self.gyro, self._rx_enc_periods, self._rx_gyro_frames
+        )
         self._check_overrun()
         self._check_drive(now_ns)
         prev = self.lifecycle
@@ -222,6 +227,7 @@ class ControllerNode:
 
     def _drain(self, now_ns: int) -> None:
         fresh: set[str] = set()
+        self._rx_enc_periods = self._rx_gyro_frames = 0  # this tick's, for the bank
         try:
             self._drain_frames(now_ns, fresh)
         finally:
@@ -250,12 +256,14 @@ class ControllerNode:
                 pass  # the drive's feedback (WheelEncoders on this project's DBC)
             elif d.name == "ImuYawRate":
                 self.gyro.put(d.signals, now_ns)
+                self._rx_gyro_frames += 1
             elif d.name == "DriveCommand":
                 self._on_drive(d.signals, now_ns)
             elif d.name == "PlantStatus":
                 self.plant_status.put(d.signals, now_ns)
         for sample in drv.take_samples():
             self._on_encoders(sample, now_ns)
+            self._rx_enc_periods += max(sample.steps, 1)
         bus_trip = self.bus_health.take_trip()
         if bus_trip is not None:
             self._bus_error(f"CAN controller {bus_trip}")

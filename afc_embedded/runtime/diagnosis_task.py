@@ -85,15 +85,28 @@ class DiagnosisTask:
     def output(self) -> BankOutput:
         return self.bank.output
 
-    def tick(self, now_ns: int, encoders: Port, gyro: Port) -> None:
-        """Feed this tick's new samples (a port updated at ``now_ns``) to the bank."""
+    def tick(
+        self,
+        now_ns: int,
+        encoders: Port,
+        gyro: Port,
+        enc_periods: int = 1,
+        gyro_frames: int = 1,
+    ) -> None:
+        """Feed this tick's new samples (a port updated at ``now_ns``) to the bank.
+
+        ``enc_periods``: the feedback periods this tick's encoder samples span (1: one
+        sample, one period on); ``gyro_frames``: the gyro frames it brought. A port keeps
+        only its newest value, so with two frames of one stream in a tick the other
+        stream's sample is not the one that pairs with it: the bank gets no gyro then.
+        """
         if self._t0_ns is None:
             self._t0_ns = now_ns
         counts = None
         if encoders.rx_ns == now_ns and encoders.values:
             counts = (int(encoders.values["LeftCount"]), int(encoders.values["RightCount"]))
         rate = None
-        if gyro.rx_ns == now_ns and gyro.values:
+        if gyro.rx_ns == now_ns and gyro.values and gyro_frames == 1:
             rate = float(gyro.values["YawRate"])
         if self.failed:
             return
@@ -103,7 +116,7 @@ class DiagnosisTask:
                 self._anomaly = False
                 out = self.bank.sensor_anomaly()
             else:
-                out = self.bank.step(counts, rate)
+                out = self.bank.step(counts, rate, enc_periods)
             self._comp = update_compensation(self._cp, self._comp, out, self._dt)
         except Exception:  # the bank must never take the chair down with it
             log.exception("diagnosis bank raised: diagnosis off, nominal geometry from now on")

@@ -27,10 +27,12 @@ from tests.socketcan.vcan_runner import (
     NODE_START_TIMEOUT_S,
     Rig,
     cansend,
+    ctl_states,
     dbc,
     frame_text,
     parse_candump_log,
     run_scenario,
+    stall_summary,
 )
 
 pytestmark = [pytest.mark.socketcan, pytest.mark.slow]
@@ -91,7 +93,34 @@ def _injected(out: Path, time_scale: float) -> dict[str, Any]:
         if f.can_id == diag.frame_id and f.ts >= r["t_inject"]
     ]
     r["injects_seen"] = sum(1 for f in frames if f.can_id == inject.frame_id)
+    # What a failure needs to be read from CI's output alone (the VM's files are gone).
+    r["states"] = ctl_states(frames, r["t_inject"])
+    r["stalls"] = stall_summary(r["t_inject"], rig.marks["end"])
+    r["tails"] = rig.tails()
     return r
+
+
+def _explain(r: dict[str, Any]) -> str:
+    """The verdicts after the injection (node seconds, each change once), the controller's
+    states, the stall witness and the nodes' logs."""
+    t0, k = r["t_inject"], r["k"]
+    lines, last = [], None
+    for t, s in r["diagnosis"]:
+        key = str(s["Hypothesis"])
+        if key != last:
+            lines.append(
+                f"  +{(t - t0) / k:6.2f} s {key} p={s['Probability']:.2f} "
+                f"r=({s['RadiusLeft']:.3f}, {s['RadiusRight']:.3f})"
+            )
+            last = key
+    states, prev = [], None
+    for t, st, why in r["states"]:
+        if (st, why) != prev:
+            states.append(f"  +{(t - t0) / k:6.2f} s {st}/{why}")
+            prev = (st, why)
+    return "\n".join(
+        ["verdicts:", *lines, "controller:", *states, r["stalls"], "logs:", r["tails"]]
+    )
 
 
 @pytest.mark.timeout(1800)  # the first test of the module runs the K-times-slower fixture
@@ -100,7 +129,7 @@ def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any
     d = injected["diagnosis"]
     assert d, "no FaultDiagnosis frame after the injection"
     names = [str(s["Hypothesis"]) for _, s in d]
-    assert names[-1] == "FLAT_LEFT", names
+    assert names[-1] == "FLAT_LEFT", _explain(injected)
     k = len(names) - 1
     while k > 0 and names[k - 1] == "FLAT_LEFT":
         k -= 1
@@ -109,8 +138,8 @@ def test_cansend_flat_tyre_is_named_flat_left_within_5_s(injected: dict[str, Any
         f"\nvcan: FLAT_LEFT named {delay:.2f} s (node time, K {injected['k']:g}) after cansend "
         f"(limit {FLAT_DELAY_LIMIT_S} s)"
     )
-    assert delay <= FLAT_DELAY_LIMIT_S
-    assert d[-1][1]["RadiusLeft"] < 0.29
+    assert delay <= FLAT_DELAY_LIMIT_S, _explain(injected)
+    assert d[-1][1]["RadiusLeft"] < 0.29, _explain(injected)
 
 
 def test_fault_diagnosis_period_on_vcan(injected: dict[str, Any]) -> None:
