@@ -38,6 +38,8 @@ __all__ = ["STATE_NAMES", "BankOutput", "BankParams", "DiagnosisBank"]
 STATE_NAMES = ("r_left", "r_right", "c_left", "s_left", "c_right", "s_right", "gyro_bias")
 _RL, _RR, _CL, _SL, _CR, _SR, _BG = range(7)
 _LOG_2PI = math.log(2.0 * math.pi)
+# A span of counts within this fraction of the control period is one period (float sums).
+_SPAN_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -248,22 +250,28 @@ class DiagnosisBank:
 
     # ------------------------------------------------------------------ the tick
     def step(
-        self, counts: tuple[int, int] | None, yaw_rate_radps: float | None, periods: int = 1
+        self,
+        counts: tuple[int, int] | None,
+        yaw_rate_radps: float | None,
+        span_s: float | None = None,
     ) -> BankOutput:
         """One control tick: the newest encoder counts and gyro rate, or None if none came.
 
-        ``periods``: the feedback periods the counts span since the previous ones (more than
-        one when a frame came a tick late and two arrived together). A row needs three
-        samples one period apart and the gyro of the middle one, so a missing or non-finite
-        sample, or counts over more than one period, only move the wheel angles on and
-        break the row history (no row across a gap). Without this, one frame in twenty a
-        tick late named a flat tyre on the wrong wheel.
+        ``span_s``: the seconds the counts span since the previous ones (None: one control
+        period). A row needs three samples one control period apart and the gyro of the
+        middle one. Counts over any other span (a tick a period late drains two periods of
+        frames at once) only move the wheel angles on, and they, a missing or a non-finite
+        sample break the row history: no row across a gap. (A missing sample also drops the
+        reference counts, so the angle it would have moved is lost.) Without this, 1.9 % of
+        ticks a period late named tyre faults on a fault-free chair.
         """
         p = self.p
-        advanced = counts is not None and self._advance(counts, periods)
+        period = p.control_period_s
+        span = period if span_s is None else span_s
+        advanced = counts is not None and self._advance(counts, span)
         ok = (
             advanced
-            and periods == 1
+            and abs(span - period) <= _SPAN_TOLERANCE * period
             and yaw_rate_radps is not None
             and math.isfinite(yaw_rate_radps)
         )
@@ -304,7 +312,7 @@ class DiagnosisBank:
         self._out = self._output()
         return self._out
 
-    def _advance(self, counts: tuple[int, int], periods: int = 1) -> bool:
+    def _advance(self, counts: tuple[int, int], span_s: float) -> bool:
         p = self.p
         if self._last_counts is None:
             self._last_counts = counts
@@ -312,7 +320,7 @@ class DiagnosisBank:
         dl = wrapped_delta(counts[0], self._last_counts[0], p.count_modulus) * self._k_scale
         dr = wrapped_delta(counts[1], self._last_counts[1], p.count_modulus) * self._k_scale
         self._last_counts = counts
-        lim = p.max_wheel_speed_radps * p.control_period_s * max(periods, 1)
+        lim = p.max_wheel_speed_radps * max(span_s, p.control_period_s)
         if abs(dl) > lim or abs(dr) > lim:
             # The encoder check of the node rejects this sample too: never a row from it.
             self.rows_gated += 1

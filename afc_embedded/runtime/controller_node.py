@@ -137,9 +137,12 @@ class ControllerNode:
         self.cascade: TrackingCascade = self.laws[self.active_law]
         self.cascade_state: CascadeState = self.cascade.initial_state()
         self.diagnosis = DiagnosisTask(config)
-        # What the last drain brought, per stream: the bank pairs samples one period apart.
-        self._rx_enc_periods = 0
+        # What the last drain brought, per stream: the bank pairs samples one control
+        # period apart (the gyro's frames per control period from the DBC's cycle time).
+        self._rx_enc_span_s = 0.0
         self._rx_gyro_frames = 0
+        gyro_cycle_s = codec.cycle_time_s("ImuYawRate")
+        self._gyro_per_tick = max(1, round(config.rates.control_period_s / gyro_cycle_s))
         self._dt_s = r.control_period_s
         self._enc_cycle_s = self.drive_if.feedback_period_s
         self._arm_ns = 0
@@ -213,7 +216,11 @@ class ControllerNode:
         # still pending here: it is consumed, then cleared, by this tick's step.
         self._drain(now_ns)
         self.diagnosis.tick(
-            now_ns, self.encoders, self.gyro, self._rx_enc_periods, self._rx_gyro_frames
+            now_ns,
+            self.encoders,
+            self.gyro,
+            self._rx_enc_span_s,
+            self._rx_gyro_frames == self._gyro_per_tick,
         )
         self._check_overrun()
         self._check_drive(now_ns)
@@ -227,7 +234,7 @@ class ControllerNode:
 
     def _drain(self, now_ns: int) -> None:
         fresh: set[str] = set()
-        self._rx_enc_periods = self._rx_gyro_frames = 0  # this tick's, for the bank
+        self._rx_enc_span_s, self._rx_gyro_frames = 0.0, 0  # this tick's, for the bank
         try:
             self._drain_frames(now_ns, fresh)
         finally:
@@ -263,7 +270,7 @@ class ControllerNode:
                 self.plant_status.put(d.signals, now_ns)
         for sample in drv.take_samples():
             self._on_encoders(sample, now_ns)
-            self._rx_enc_periods += max(sample.steps, 1)
+            self._rx_enc_span_s += max(sample.steps, 1) * self._enc_cycle_s
         bus_trip = self.bus_health.take_trip()
         if bus_trip is not None:
             self._bus_error(f"CAN controller {bus_trip}")

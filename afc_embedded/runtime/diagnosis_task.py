@@ -90,15 +90,15 @@ class DiagnosisTask:
         now_ns: int,
         encoders: Port,
         gyro: Port,
-        enc_periods: int = 1,
-        gyro_frames: int = 1,
+        enc_span_s: float | None = None,
+        gyro_in_phase: bool = True,
     ) -> None:
         """Feed this tick's new samples (a port updated at ``now_ns``) to the bank.
 
-        ``enc_periods``: the feedback periods this tick's encoder samples span (1: one
-        sample, one period on); ``gyro_frames``: the gyro frames it brought. A port keeps
-        only its newest value, so with two frames of one stream in a tick the other
-        stream's sample is not the one that pairs with it: the bank gets no gyro then.
+        ``enc_span_s``: the seconds this tick's encoder samples span (None: one control
+        period). ``gyro_in_phase``: the tick brought as many gyro frames as a control period
+        holds. A port keeps only its newest value, so after a late tick (two periods of
+        frames) the newest gyro is not the one that pairs with the counts: no gyro then.
         """
         if self._t0_ns is None:
             self._t0_ns = now_ns
@@ -106,7 +106,7 @@ class DiagnosisTask:
         if encoders.rx_ns == now_ns and encoders.values:
             counts = (int(encoders.values["LeftCount"]), int(encoders.values["RightCount"]))
         rate = None
-        if gyro.rx_ns == now_ns and gyro.values and gyro_frames == 1:
+        if gyro.rx_ns == now_ns and gyro.values and gyro_in_phase:
             rate = float(gyro.values["YawRate"])
         if self.failed:
             return
@@ -116,7 +116,7 @@ class DiagnosisTask:
                 self._anomaly = False
                 out = self.bank.sensor_anomaly()
             else:
-                out = self.bank.step(counts, rate, enc_periods)
+                out = self.bank.step(counts, rate, enc_span_s)
             self._comp = update_compensation(self._cp, self._comp, out, self._dt)
         except Exception:  # the bank must never take the chair down with it
             log.exception("diagnosis bank raised: diagnosis off, nominal geometry from now on")

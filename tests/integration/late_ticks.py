@@ -2,8 +2,10 @@
 
 A tick that comes one period late finds two periods of sensor frames queued: two
 ``WheelEncoders`` and two ``ImuYawRate`` frames in one drain, with no empty tick before
-them. On the socketcan tier's VM this happens every few seconds (its stall witness logs
-wake-ups up to about 1.4 control periods late at K = 6).
+them. When the whole machine stalls, the plant misses the same activation: its next frame
+then spans two periods (its E2E counter follows the 10 ms grid), one frame of each stream.
+On the socketcan tier's VM both happen every few seconds (its stall witness logs wake-ups
+up to about 1.4 control periods late at K = 6).
 """
 
 from __future__ import annotations
@@ -18,38 +20,61 @@ from sim_plant.harness import ClosedLoop
 @dataclass
 class LateTicks:
     """Which control ticks were late (by index), and every ``DiagnosisTask.tick`` call's
-    ``(enc_periods, gyro_frames)`` by the index of the tick that made it."""
+    ``(enc_span_s, gyro_in_phase)`` by the index of the tick that made it."""
 
     late: list[int] = field(default_factory=list)
-    calls: dict[int, tuple[int, int]] = field(default_factory=dict)
+    calls: dict[int, tuple[float | None, bool]] = field(default_factory=dict)
 
 
-def make_ticks_late(loop: ClosedLoop, probability: float, seed: int) -> LateTicks:
+def make_ticks_late(
+    loop: ClosedLoop, probability: float, seed: int, plant_too: bool = False
+) -> LateTicks:
     """With ``probability`` per tick, and never within 3 ticks of the last one (so that no
     stream goes stale: that would be a stop, not a late tick), a control tick does nothing
-    and the next one drains what both would have read."""
-    task = loop.controller.scheduler.task("control")
+    and the next one drains what both would have read. ``plant_too``: the plant misses
+    the same activation (a stall of the whole machine)."""
+    ctl = loop.controller.scheduler.task("control")
     diag = loop.controller.diagnosis
-    run_tick, feed = task.fn, diag.tick
+    run_tick, feed = ctl.fn, diag.tick
     rng = random.Random(seed)
     out = LateTicks()
-    state = {"index": -1, "since": 1 << 30}
+    state = {"index": -1, "since": 1 << 30, "late_ns": -1}
 
-    def tick(now_ns: int) -> None:
+    def decide(now_ns: int) -> None:
         state["index"] += 1
         state["since"] += 1
         if state["since"] >= 3 and rng.random() < probability:
-            state["since"] = 0
+            state["since"], state["late_ns"] = 0, now_ns
             out.late.append(state["index"])
-            return
-        run_tick(now_ns)
+
+    def control_tick(now_ns: int) -> None:
+        if not plant_too:
+            decide(now_ns)
+        if state["late_ns"] != now_ns:
+            run_tick(now_ns)
+
+    if plant_too:
+        # The plant runs first at equal deadlines (ClosedLoop's executor order).
+        plant = loop.plant.scheduler.task("physics")
+        run_plant = plant.fn
+
+        def plant_tick(now_ns: int) -> None:
+            decide(now_ns)
+            if state["late_ns"] != now_ns:
+                run_plant(now_ns)
+
+        plant.fn = plant_tick
 
     def spy(
-        now_ns: int, encoders: Port, gyro: Port, enc_periods: int = 1, gyro_frames: int = 1
+        now_ns: int,
+        encoders: Port,
+        gyro: Port,
+        enc_span_s: float | None = None,
+        gyro_in_phase: bool = True,
     ) -> None:
-        out.calls[state["index"]] = (enc_periods, gyro_frames)
-        feed(now_ns, encoders, gyro, enc_periods, gyro_frames)
+        out.calls[state["index"]] = (enc_span_s, gyro_in_phase)
+        feed(now_ns, encoders, gyro, enc_span_s, gyro_in_phase)
 
-    task.fn = tick
+    ctl.fn = control_tick
     diag.tick = spy  # type: ignore[method-assign]
     return out

@@ -104,13 +104,15 @@ def test_flat_tyre_injected_at_run_time_is_named_within_5_s() -> None:
 
 def test_a_recorded_run_replays_to_the_same_decisions() -> None:
     loop, listener, _ = _loop("bump-right", duration_s=26.0)
-    recorded: list[tuple[tuple[int, int] | None, float | None, int]] = []
+    recorded: list[tuple[tuple[int, int] | None, float | None, float | None]] = []
     task = loop.controller.diagnosis
     orig = task.bank.step
 
-    def record(counts: tuple[int, int] | None, rate: float | None, periods: int = 1) -> Any:
-        recorded.append((counts, rate, periods))
-        return orig(counts, rate, periods)
+    def record(
+        counts: tuple[int, int] | None, rate: float | None, span_s: float | None = None
+    ) -> Any:
+        recorded.append((counts, rate, span_s))
+        return orig(counts, rate, span_s)
 
     task.bank.step = record  # type: ignore[method-assign,assignment]
     try:
@@ -123,8 +125,8 @@ def test_a_recorded_run_replays_to_the_same_decisions() -> None:
     bank = DiagnosisBank(task.params)
     replay = []
     last = None
-    for counts, rate, periods in recorded:
-        out = bank.step(counts, rate, periods)
+    for counts, rate, span_s in recorded:
+        out = bank.step(counts, rate, span_s)
         if out is not last:
             replay.append(out.hypothesis.value)
             last = out

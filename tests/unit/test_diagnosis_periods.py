@@ -1,5 +1,5 @@
-"""The bank's rows from samples one period apart only (``DiagnosisBank.step(periods=)``)
-and the task's gyro pairing (``DiagnosisTask.tick(enc_periods=, gyro_frames=)``).
+"""The bank's rows from samples one control period apart only (``DiagnosisBank.step(
+span_s=)``) and the task's gyro pairing (``DiagnosisTask.tick(enc_span_s=, gyro_in_phase=)``).
 
 A control tick that comes a period late reads two encoder frames and two gyro frames at
 once; the ports keep the newest of each. Counts that span two periods taken as one give a
@@ -30,8 +30,8 @@ def _late(bank: DiagnosisBank, data: Any, tell: bool) -> list[tuple[float, Hypot
         if i % LATE_EVERY == 0 and i > 0:
             continue  # the late tick: read nothing yet, and no empty tick for the bank
         late = i % LATE_EVERY == 1 and i > 1
-        periods = 2 if late and tell else 1
-        out.append((t, bank.step(counts, gyro, periods).hypothesis))
+        span = 0.020 if late and tell else 0.010
+        out.append((t, bank.step(counts, gyro, span).hypothesis))
     return out
 
 
@@ -61,11 +61,11 @@ def test_the_speed_limit_of_a_sample_scales_with_its_periods() -> None:
     # two periods (plausible) but 12 rad/s over one (not: gated, no row from it).
     per_rad = 32768 / (2.0 * math.pi)
     step = round(0.12 * per_rad)
-    for periods, gated in ((2, 0), (1, 1)):
+    for span_s, gated in ((0.020, 0), (0.010, 1), (None, 1)):
         bank = DiagnosisBank()
         bank.step((0, 0), 0.0)
-        bank.step((step, step), 0.0, periods)
-        assert bank.rows_gated == gated, periods
+        bank.step((step, step), 0.0, span_s)
+        assert bank.rows_gated == gated, span_s
 
 
 class _Spy:
@@ -79,7 +79,7 @@ class _Spy:
     bank_out: Any = None
 
 
-def _task_tick(enc_periods: int, gyro_frames: int) -> tuple[Any, ...]:
+def _task_tick(enc_span_s: float, gyro_in_phase: bool) -> tuple[Any, ...]:
     task = DiagnosisTask(ControllerConfig())
     spy = _Spy()
     spy.bank_out = task.bank.output
@@ -87,17 +87,26 @@ def _task_tick(enc_periods: int, gyro_frames: int) -> tuple[Any, ...]:
     enc, gyro = Port(30_000_000), Port(30_000_000)
     enc.put({"LeftCount": 5, "RightCount": 7}, 10)
     gyro.put({"YawRate": 0.25}, 10)
-    task.tick(10, enc, gyro, enc_periods, gyro_frames)
+    task.tick(10, enc, gyro, enc_span_s, gyro_in_phase)
     assert len(spy.calls) == 1
     return spy.calls[0]
 
 
-def test_the_task_passes_the_periods_and_one_gyro_frame_on() -> None:
-    assert _task_tick(1, 1) == ((5, 7), 0.25, 1)
-    assert _task_tick(2, 1) == ((5, 7), 0.25, 2)
+def test_the_task_passes_the_span_and_an_in_phase_gyro_on() -> None:
+    assert _task_tick(0.010, True) == ((5, 7), 0.25, 0.010)
+    assert _task_tick(0.020, True) == ((5, 7), 0.25, 0.020)
 
 
-def test_two_gyro_frames_in_a_tick_give_the_bank_no_gyro() -> None:
-    # The newest of two does not pair with the encoder sample of this tick.
-    assert _task_tick(1, 2) == ((5, 7), None, 1)
-    assert _task_tick(1, 0) == ((5, 7), None, 1)
+def test_a_gyro_out_of_phase_gives_the_bank_no_gyro() -> None:
+    # After a late tick the newest of two gyro frames does not pair with the counts.
+    assert _task_tick(0.010, False) == ((5, 7), None, 0.010)
+
+
+def test_one_sample_over_exactly_one_control_period_makes_rows() -> None:
+    # A float sum of feedback periods (2 x 5 ms) is one 10 ms period; 1 % off is not.
+    data = drive(5.0)
+    for span, rows in ((0.005 + 0.005, True), (0.0101, False)):
+        bank = DiagnosisBank()
+        for counts, gyro, _ in data:
+            bank.step(counts, gyro, span)
+        assert (bank.output.rows_used > 0) is rows, span
