@@ -146,3 +146,18 @@ def test_fault_onsets_count_from_the_start_of_motion() -> None:
         assert [f.onset_s for f in r.node.faults.faults] == [pytest.approx(22.0)]  # once
     finally:
         r.close()
+
+
+def test_each_command_timeout_counts_once_until_a_command_returns(rig: _Rig) -> None:
+    # The plant's documented command watchdog: 50 ms without a MotorCommand is one timeout,
+    # latched (counted once) until a command arrives again.
+    rig.command(MODE_BRAKE, 0.0)
+    rig.node._tick(0)
+    for k in range(1, 12):  # 110 ms of silence
+        rig.node._tick(k * 10 * MS)
+    assert rig.node.counters.command_timeouts == 1
+    rig.command(MODE_BRAKE, 0.0)
+    rig.node._tick(120 * MS)
+    for k in range(13, 20):  # 70 ms of silence again
+        rig.node._tick(k * 10 * MS)
+    assert rig.node.counters.command_timeouts == 2
