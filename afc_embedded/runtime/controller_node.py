@@ -270,7 +270,6 @@ class ControllerNode:
                 self.plant_status.put(d.signals, now_ns)
         for sample in drv.take_samples():
             self._on_encoders(sample, now_ns)
-            self._rx_enc_span_s += max(sample.steps, 1) * self._enc_cycle_s
         bus_trip = self.bus_health.take_trip()
         if bus_trip is not None:
             self._bus_error(f"CAN controller {bus_trip}")
@@ -288,6 +287,7 @@ class ControllerNode:
         counts, steps = sample.counts, sample.steps
         first = self.odometry.counts is None
         dt_s = max(steps, 1) * self._enc_cycle_s
+        self._rx_enc_span_s += dt_s  # this tick's span, for the diagnosis bank
         self.odometry = update_odometry(
             self._odo_params,
             self.odometry,
