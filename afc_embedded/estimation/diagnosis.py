@@ -67,6 +67,9 @@ class BankParams:
     radius_bump_m: float = 2.0e-3  # the bump's mean raise (half its amplitude)
     bump_walk_m: float = 1.0e-3
     bias_drift_radps: float = 2.0e-4
+    # The gyro's zero is one quantity that every hypothesis shares: a fault filter's
+    # estimate of it stays within this of the calibration's (state projection).
+    bias_spread_radps: float = 2.0e-3
     # A yaw residual that changes by more than ``jump_sigma`` sigmas from one tick to the
     # next is a step: the bias (every filter) and the wheel filters' own radius are learnt
     # anew, their variances grown by these squared. A step above ``max_jump_radps`` is
@@ -518,6 +521,17 @@ class DiagnosisBank:
                 c, sn = (_CL, _SL) if i_r == _RL else (_CR, _SR)
                 top = float(cal[i_r]) + math.hypot(float(x[c, 0]), float(x[sn, 0])) + 1e-3
                 x[i_r, 0] = min(max(float(x[i_r, 0]), float(cal[i_r])), top)
+        # A tyre hypothesis is about a wheel, not about the gyro: no fault filter may
+        # explain what its own freedom cannot follow (a tyre that goes on deflating under a
+        # held verdict) by a gyro zero of its own. On flat-right, seed 5, a bump-left filter
+        # did, to -39 mrad/s, and was adopted 27 s after the verdict. The reference is the
+        # calibration, not the nominal filter, which is the one filter that is wrong while
+        # a fault sets in. Not while a step is contested: a bias and a radius compete then.
+        if self._since_step_s < self.p.step_contest_s:
+            return
+        b0, spread = float(cal[_BG]), self.p.bias_spread_radps
+        for kf in self._filters[1:]:
+            kf.x[_BG, 0] = min(max(float(kf.x[_BG, 0]), b0 - spread), b0 + spread)
 
     def _copy_from(self, i: int) -> None:
         """Every other filter restarts from filter ``i``'s state and covariance."""

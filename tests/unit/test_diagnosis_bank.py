@@ -187,3 +187,26 @@ def test_non_finite_gyro_is_ignored() -> None:
 def test_bad_parameters_are_named(field: str, value: float, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         BankParams(**{field: value})  # type: ignore[arg-type]
+
+
+def _bias_spread(bank: DiagnosisBank) -> float:
+    """Largest distance of a fault filter's gyro-zero estimate from the calibration's."""
+    cal = float(bank._calibration[6])
+    return max(abs(float(kf.x[6, 0]) - cal) for kf in bank._filters[1:])
+
+
+def test_no_fault_filter_moves_the_shared_gyro_zero_beyond_2_mrad_s() -> None:
+    # While a flat verdict holds, the flat wheel goes on deflating; a filter that cannot
+    # follow it on the radius would explain it by a gyro zero of its own (documented bound:
+    # 2 mrad/s from the calibration's, outside the 3 s after a step). Without the bound the
+    # same run shows a spread over 2 mrad/s, so this run does exercise it.
+    data = drive(60.0, no_fault, flat, seed=5)
+    for spread_param, within in ((1.0, False), (None, True)):
+        p = BankParams() if spread_param is None else BankParams(bias_spread_radps=spread_param)
+        bank = DiagnosisBank(p)
+        worst = 0.0
+        for counts, gyro, t in data:
+            bank.step(counts, gyro)
+            if t > ONSET + 8.0:  # the flat is named and held; no step is contested
+                worst = max(worst, _bias_spread(bank))
+        assert (worst <= 2.0e-3 + 1e-12) is within, (spread_param, worst)
