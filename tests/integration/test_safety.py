@@ -381,7 +381,9 @@ def test_encoder_spike_faults_within_2t(rig_factory: RigFactory, wheel: Wheel) -
 
 # ------------------------------------------------------------------ 10. a bad law
 def _bad_step(kind: str) -> Callable[..., Any]:
-    def step(s: Any, ref: Any, meas: Any, wheels: Any) -> Any:
+    # The cascade's signature: (state, ref, meas, wheels, geometry). A stand-in with fewer
+    # parameters would raise TypeError on every call and test the "raise" path three times.
+    def step(s: Any, ref: Any, meas: Any, wheels: Any, geometry: Any = None) -> Any:
         if kind == "raise":
             raise ZeroDivisionError("injected")
         bad = math.nan if kind == "nan" else math.inf
@@ -408,6 +410,9 @@ def test_law_nan_or_raise_gives_zero_commands(
     lc = rig.controller.lifecycle
     assert lc.state is NodeState.SAFE_STOP and lc.reason is StopReason.NOT_FINITE
     assert rig.controller.counters.not_finite == 1
+    raised = [r for r in caplog.records if "control law raised" in r.getMessage()]
+    # A NaN or Inf is found by the node's finite check, not by an exception in the law.
+    assert len(raised) == (1 if kind == "raise" else 0), [r.getMessage() for r in raised]
     after = rig.commands_after(t_bad)
     assert len(after) == 100
     assert all(c.zero for c in after), [c for c in after if not c.zero][:3]
