@@ -96,3 +96,91 @@ def test_bus_error_while_moving_is_one_controlled_stop(rig_factory: RigFactory) 
     assert ramp_s <= w0 * WHEEL_RADIUS_M / DECEL + MARGIN_S + 2 * T_NS / 1e9
     assert all(c.zero for c in cmds[first_brake:])
     assert rig.wheel_speed() < 0.1
+
+
+# ------------------------------------------- section 3 and the DBC: the reference on the bus
+def test_reference_state_every_tick_while_running_from_t0_at_the_start(
+    rig_factory: RigFactory,
+) -> None:
+    """Armed at the trajectory's start, the reference runs from t = 0 (section 3), and the
+    node sends it as ``ReferenceState`` every 10 ms while RUNNING (docs/protocol.md): RefTime
+    is the time since arming, to the signal's 0.01 s resolution."""
+    rig = rig_factory()
+    t0 = rig.now_ns
+    rig.arm()
+    t_arm = rig.now_ns
+    rig.run_for(1.0)
+    assert rig.state() is NodeState.RUNNING
+    refs = [f for f in rig.recorder.of("ReferenceState") if f.t_ns > t0]
+    assert refs, "no ReferenceState while RUNNING"
+    assert refs[0].t_ns >= t_arm - T_NS  # none before arming
+    # One per 10 ms control tick, from the arming tick to the last one run.
+    assert [f.t_ns - refs[0].t_ns for f in refs] == [k * T_NS for k in range(len(refs))]
+    assert refs[-1].t_ns == rig.now_ns
+    for f in refs:
+        ref_time = float(rig.recorder.raw_signals(f)["RefTime"])
+        assert ref_time == pytest.approx((f.t_ns - refs[0].t_ns) / 1e9, abs=0.006), f.t_ns
+
+
+# ------------------------------------------------------ W9: a timeout reported after arming
+def test_a_timeout_reported_before_arming_does_not_stop_the_run(rig_factory: RigFactory) -> None:
+    """W9 stops on a command timeout the plant reports *after* we armed. A TIMEOUT status
+    received before arming (our commands were lost while disarmed, then came back and the
+    plant's latch was cleared by our BRAKE frames) is old news: with no newer status (the
+    stream then stops; a stale status alone is no stop) it must not stop the run, even while
+    it is still within the status port's 0.5 s freshness."""
+    rig = rig_factory()
+    rig.run_for(0.5)
+    assert rig.state() is NodeState.DISARMED
+    mid = rig.controller.codec.frame_id("MotorCommand")
+    sid = rig.controller.codec.frame_id("PlantStatus")
+    rig.ctrl_proxy.drop = lambda m: m.arbitration_id == mid  # our commands lost
+    status = rig.controller.plant_status
+    assert rig.run_until(lambda: int(status.values.get("DriverState", 0)) == 1, 0.3)
+    rx_ns = status.rx_ns
+    assert rx_ns == rig.now_ns  # the TIMEOUT status was received in this very tick
+    rig.plant_proxy.drop = lambda m: m.arbitration_id == sid  # no newer status
+    rig.ctrl_proxy.drop = None  # our BRAKE frames reach the plant again
+    rig.supervisor.run = True
+    assert rig.run_until(lambda: rig.state() is NodeState.RUNNING, 0.15)
+    t_arm = rig.now_ns
+    assert t_arm > rx_ns
+    assert rx_ns + 500 * 10**6 - t_arm > 300 * 10**6 + T_NS  # fresh beyond arming + 0.3 s
+    # Past the 0.3 s after arming, while the old status is still fresh (0.5 s).
+    assert rig.run_until(lambda: not status.fresh(rig.now_ns), 0.5)
+    assert rig.state() is NodeState.RUNNING, rig.controller.lifecycle
+
+
+def test_a_timeout_status_received_in_the_arming_tick_is_not_after_arming(
+    rig_factory: RigFactory,
+) -> None:
+    """The boundary of the test above: the plant's TIMEOUT status that the node drains in
+    its arming tick was sent 5 ms before it (PlantStatus at T/2), while our BRAKE frame of
+    the tick before was already on its way and clears the plant's latch. It was reported
+    before we armed: with no newer status it must not stop the run (W9)."""
+    # Plant 10 ms late: its status (sent at T/2) reaches the controller on a 20 ms tick,
+    # where DriveCommand frames (every 20 ms) arrive too, so arming can fall on it.
+    rig = rig_factory(plant_offset_ns=T_NS)
+    rig.run_for(0.5)
+    assert rig.state() is NodeState.DISARMED
+    mid = rig.controller.codec.frame_id("MotorCommand")
+    sid = rig.controller.codec.frame_id("PlantStatus")
+    rig.ctrl_proxy.drop = lambda m: m.arbitration_id == mid
+    status = rig.controller.plant_status
+    assert rig.run_until(lambda: int(status.values.get("DriverState", 0)) == 1, 0.3)
+    r_ns = rig.now_ns  # a TIMEOUT status received in this tick; the next one at +100 ms
+    assert status.rx_ns == r_ns
+    rig.run_for(0.045)
+    rig.supervisor.run = True  # RUN frames at +60, +80, +100 ms: armed at +100 ms
+    rig.run_for(0.035)  # up to +80 ms: our commands still lost
+    rig.ctrl_proxy.drop = None  # the BRAKE of +90 ms reaches the plant at +100 ms
+    rig.run_for(0.02)
+    assert rig.now_ns == r_ns + 100 * 10**6
+    assert rig.state() is NodeState.RUNNING
+    assert rig.controller._arm_ns == r_ns + 100 * 10**6
+    assert status.rx_ns == rig.controller._arm_ns  # drained in the arming tick ...
+    assert int(status.values["DriverState"]) == 1  # ... and it says TIMEOUT
+    rig.plant_proxy.drop = lambda m: m.arbitration_id == sid  # no newer status
+    assert rig.run_until(lambda: not status.fresh(rig.now_ns), 0.5)
+    assert rig.state() is NodeState.RUNNING, rig.controller.lifecycle
+    assert rig.plant.driver_state == 0  # the plant drives (STATE_OK): its latch was cleared
