@@ -10,6 +10,7 @@ from typing import Any
 import can
 import pytest
 
+from afc_embedded.control.types import LawStatus
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 
 from .conftest import T_NS, Rig
@@ -184,3 +185,71 @@ def test_a_timeout_status_received_in_the_arming_tick_is_not_after_arming(
     assert rig.run_until(lambda: not status.fresh(rig.now_ns), 0.5)
     assert rig.state() is NodeState.RUNNING, rig.controller.lifecycle
     assert rig.plant.driver_state == 0  # the plant drives (STATE_OK): its latch was cleared
+
+
+# ---------------------------------------------------- F6: a law that returns NaN or Inf
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+@pytest.mark.parametrize("wheel", [0, 1])
+def test_law_returning_a_non_finite_volt_on_one_wheel_stops(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch, wheel: int, bad: float
+) -> None:
+    """F6: a law that returns NaN or Inf (here on one wheel, with a status that says
+    finite) -> SAFE_STOP / NOT_FINITE, counted once, every following command BRAKE. The
+    stand-in law takes the node's real arguments (it returns, it does not raise)."""
+    rig = rig_factory()
+    _cruise(rig)
+    real = rig.controller.cascade.step
+    calls = [0]
+
+    def step(*a: Any) -> Any:
+        s, volts, _ = real(*a)
+        calls[0] += 1
+        return s, ((bad, volts[1]) if wheel == 0 else (volts[0], bad)), LawStatus()
+
+    monkeypatch.setattr(rig.controller.cascade, "step", step)
+    t_bad = rig.now_ns
+    rig.run_for(0.5)
+    assert calls[0] == 1  # returned once; then the node stopped calling the law
+    lc = rig.controller.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.NOT_FINITE)
+    assert rig.controller.counters.not_finite == 1
+    after = rig.commands_after(t_bad)
+    assert len(after) == 50
+    assert all(c.zero for c in after), [c for c in after if not c.zero][:3]
+
+
+# ------------------------------------------- docs/controllers/adaptive.md: fallbacks counted
+def test_law_fallbacks_are_counted_and_saturate_at_15_on_the_bus(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each step with ``LawStatus.fallback`` set is counted by the node (the exact count in
+    ``law_fallbacks``); ``ControllerStatus.LawFallbacks`` carries it, saturating at 15."""
+    rig = rig_factory()
+    _cruise(rig)
+    assert rig.controller.counters.law_fallbacks == 0
+    real = rig.controller.cascade.step
+    left = [0]
+
+    def step(*a: Any) -> Any:
+        s, volts, status = real(*a)
+        if left[0] > 0:
+            left[0] -= 1
+            status = LawStatus(finite=status.finite, fallback=True)
+        return s, volts, status
+
+    monkeypatch.setattr(rig.controller.cascade, "step", step)
+
+    def last_on_bus() -> int:
+        return int(
+            rig.recorder.raw_signals(rig.recorder.of("ControllerStatus")[-1])["LawFallbacks"]
+        )
+
+    left[0] = 3
+    rig.run_for(0.3)  # ControllerStatus every 100 ms
+    assert rig.controller.counters.law_fallbacks == 3
+    assert last_on_bus() == 3
+    left[0] = 20
+    rig.run_for(0.5)
+    assert rig.controller.counters.law_fallbacks == 23
+    assert last_on_bus() == 15
+    assert rig.state() is NodeState.RUNNING
