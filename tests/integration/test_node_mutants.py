@@ -10,9 +10,12 @@ from typing import Any
 import can
 import pytest
 
+from afc_embedded.config import ControllerConfig, GeometryConfig
 from afc_embedded.control.types import LawStatus
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
+from sim_plant.model import ChairParams
 
+from . import conftest
 from .conftest import T_NS, Rig
 
 RigFactory = Callable[..., Rig]
@@ -253,3 +256,24 @@ def test_law_fallbacks_are_counted_and_saturate_at_15_on_the_bus(
     assert rig.controller.counters.law_fallbacks == 23
     assert last_on_bus() == 15
     assert rig.state() is NodeState.RUNNING
+
+
+# ------------------------------------------------- docs/hil.md: the configured encoder scale
+def test_the_configured_encoder_resolution_is_used_by_the_odometry(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``geometry.encoder_counts_per_rev`` is the controller's wheel-count resolution
+    (docs/hil.md): a chair whose encoders give 8192 counts per revolution, configured so,
+    is seen where it is. The node's pose belief follows the true pose within 2 cm."""
+    monkeypatch.setattr(conftest, "ChairParams", lambda: ChairParams(encoder_counts_per_rev=8192))
+    cfg = ControllerConfig(geometry=GeometryConfig(encoder_counts_per_rev=8192))
+    rig = rig_factory(cfg=cfg)
+    assert rig.plant.params.encoder_counts_per_rev == 8192
+    s0 = rig.plant.state
+    x0, y0 = s0.x_m, s0.y_m
+    rig.arm()
+    rig.run_for(3.0)
+    assert rig.state() is NodeState.RUNNING
+    s, p = rig.plant.state, rig.controller.odometry.pose
+    assert math.hypot(s.x_m - x0, s.y_m - y0) > 0.3  # it drove
+    assert math.hypot(p.x_m - s.x_m, p.y_m - s.y_m) < 0.02, (p, s)
