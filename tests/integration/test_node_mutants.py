@@ -124,6 +124,13 @@ def test_reference_state_every_tick_while_running_from_t0_at_the_start(
     for f in refs:
         ref_time = float(rig.recorder.raw_signals(f)["RefTime"])
         assert ref_time == pytest.approx((f.t_ns - refs[0].t_ns) / 1e9, abs=0.006), f.t_ns
+    # Only while RUNNING: none after a stop, though the node still knows its last reference.
+    rig.supervisor.stop = True
+    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 0.05)
+    t_stop = rig.now_ns
+    rig.run_for(0.5)
+    assert rig.controller.last_reference is not None
+    assert [f for f in rig.recorder.of("ReferenceState") if f.t_ns > t_stop] == []
 
 
 # ------------------------------------------------------ W9: a timeout reported after arming
