@@ -284,3 +284,32 @@ def test_the_configured_encoder_resolution_is_used_by_the_odometry(
     s, p = rig.plant.state, rig.controller.odometry.pose
     assert math.hypot(s.x_m - x0, s.y_m - y0) > 0.3  # it drove
     assert math.hypot(p.x_m - s.x_m, p.y_m - s.y_m) < 0.02, (p, s)
+
+
+# ------------------------------------------ docs/protocol.md: counters saturate at the sender
+def test_status_counters_saturate_at_the_sender(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``E2EErrors`` (16 bits) and ``Overruns`` (8 bits) saturate: the sender clamps them to
+    65535 and 255 (strict encoding would refuse a larger value), below that they are exact."""
+    rig = rig_factory()
+    rig.run_for(0.3)
+    node = rig.controller
+    counts = {"e2e": 1234, "overruns": 200}
+    monkeypatch.setattr(node.codec, "e2e_error_count", lambda: counts["e2e"])
+    monkeypatch.setattr(node.scheduler, "overruns", lambda: counts["overruns"])
+
+    def last_status() -> tuple[int, int, float]:
+        f = rig.recorder.of("ControllerStatus")[-1]
+        assert f.t_ns > rig.now_ns - 100 * 10**6  # sent in the last 100 ms cycle
+        s = rig.recorder.raw_signals(f)
+        return int(s["E2EErrors"]), int(s["Overruns"]), f.t_ns
+
+    rig.run_for(0.2)
+    assert last_status()[:2] == (1234, 200)
+    counts.update(e2e=70_000, overruns=300)
+    t0 = rig.now_ns
+    rig.run_for(0.2)
+    e2e, overruns, t = last_status()
+    assert t > t0
+    assert (e2e, overruns) == (65535, 255)
