@@ -313,3 +313,37 @@ def test_status_counters_saturate_at_the_sender(
     e2e, overruns, t = last_status()
     assert t > t0
     assert (e2e, overruns) == (65535, 255)
+
+
+# ------------------------------------------------- W11: 3 consecutive overrunning ticks
+def _lose_before_next_tick(rig: Rig, lost: int) -> None:
+    """``lost`` activations counted as missed by the scheduler, then one control tick."""
+    rig.controller.scheduler.task("control").stats.overruns += lost
+    rig.run_for(0.01)
+
+
+def test_one_lost_activation_on_each_of_3_consecutive_ticks_trips(rig_factory: RigFactory) -> None:
+    """W11: the budget is 3 consecutive overruns; ticks that each lose one activation add
+    up: two such ticks in a row are tolerated, the third trips (OVERRUN)."""
+    rig = rig_factory()
+    rig.arm()
+    rig.run_for(1.0)
+    _lose_before_next_tick(rig, 1)
+    _lose_before_next_tick(rig, 1)
+    assert rig.state() is NodeState.RUNNING
+    _lose_before_next_tick(rig, 1)
+    lc = rig.controller.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.OVERRUN)
+
+
+def test_overruns_separated_by_a_good_tick_do_not_add_up(rig_factory: RigFactory) -> None:
+    """W11: only *consecutive* overruns count: 2 lost, one tick on time, 2 lost again (and
+    again) is within the budget of 3."""
+    rig = rig_factory()
+    rig.arm()
+    rig.run_for(1.0)
+    for _ in range(3):
+        _lose_before_next_tick(rig, 2)
+        rig.run_for(0.01)  # a tick on time
+    rig.run_for(0.05)
+    assert rig.state() is NodeState.RUNNING, rig.controller.lifecycle
