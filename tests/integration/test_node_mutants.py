@@ -3,6 +3,7 @@ behaviour docs/safety.md promises, with the documented value stated here. Lock-s
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -347,3 +348,59 @@ def test_overruns_separated_by_a_good_tick_do_not_add_up(rig_factory: RigFactory
         rig.run_for(0.01)  # a tick on time
     rig.run_for(0.05)
     assert rig.state() is NodeState.RUNNING, rig.controller.lifecycle
+
+
+# ----------------------------------- docs/controllers/README.md: the live switch's figures
+def _largest_steps(h: list[tuple[float, float, float, float]]) -> tuple[float, float]:
+    """Largest per-tick change of a wheel target (rad/s) and of a motor voltage (V)."""
+    dt = max(max(abs(b[0] - a[0]), abs(b[1] - a[1])) for a, b in itertools.pairwise(h))
+    dv = max(max(abs(b[2] - a[2]), abs(b[3] - a[3])) for a, b in itertools.pairwise(h))
+    return dt, dv
+
+
+def test_live_switch_figures_cover_100_ms_either_side(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A live switch reports the largest per-tick change of a wheel set-point and of a motor
+    voltage in the 100 ms (10 ticks) after the switch and in the 100 ms before it
+    (docs/controllers/README.md): measured here from the node's own per-tick targets and
+    volts, and available once the 10th tick after the switch has run."""
+    rig = rig_factory(record=False)
+    rig.arm()
+    rig.run_for(3.0)
+    node = rig.controller
+    real = rig.supervisor.codec.encode
+    select = [0]
+
+    def encode(name: str, values: dict[str, float | int], **kw: Any) -> can.Message:
+        if name == "DriveCommand":
+            values = {**values, "ControllerSelect": select[0]}
+        return real(name, values, **kw)
+
+    monkeypatch.setattr(rig.supervisor.codec, "encode", encode)
+    hist: list[tuple[float, float, float, float]] = []
+
+    def tick() -> None:
+        rig.run_for(0.01)
+        t = node.cascade_state.targets
+        hist.append((t.left_radps, t.right_radps, *node.last_volts))
+
+    for _ in range(15):
+        tick()
+    select[0] = 2  # ROBUST (ControllerSelect = ActiveController + 1)
+    while node.active_law == "antifragile":
+        tick()
+        assert len(hist) < 20, "no switch"
+    k = len(hist) - 1  # the switch tick
+    assert rig.state() is NodeState.RUNNING
+    (ev,) = node.switch_monitor.events
+    assert (ev.from_law, ev.to_law) == ("antifragile", "robust")
+    for _ in range(8):  # ticks 2..9 after the switch: the 100 ms are not over
+        tick()
+    assert ev.max_target_step_after == 0.0 and ev.max_volt_step_after == 0.0
+    tick()  # the 10th
+    after = _largest_steps(hist[k - 1 : k + 10])  # from the tick before the switch
+    before = _largest_steps(hist[k - 11 : k])
+    assert after[0] > 0.0 and before[0] > 0.0
+    assert (ev.max_target_step_after, ev.max_volt_step_after) == pytest.approx(after, abs=1e-12)
+    assert (ev.max_target_step_before, ev.max_volt_step_before) == pytest.approx(before, abs=1e-12)
