@@ -4,6 +4,7 @@ behaviour docs/safety.md promises, with the documented value stated here. Lock-s
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from collections.abc import Callable
 from typing import Any
@@ -404,3 +405,46 @@ def test_live_switch_figures_cover_100_ms_either_side(
     assert after[0] > 0.0 and before[0] > 0.0
     assert (ev.max_target_step_after, ev.max_volt_step_after) == pytest.approx(after, abs=1e-12)
     assert (ev.max_target_step_before, ev.max_volt_step_before) == pytest.approx(before, abs=1e-12)
+
+
+# --------------------------------------- S1 / W7: a controller started on a live bus
+def test_controller_started_on_a_live_bus_comes_up_braked(rig_factory: RigFactory) -> None:
+    """S1 and W7 (a restarted controller): a controller whose first tick comes 25 ms after
+    the plant started sending finds three encoder frames waiting; it comes up as always:
+    INIT, then DISARMED on fresh data, brake commands only."""
+    rig = rig_factory()
+    for t in rig.controller.scheduler.tasks:
+        t.offset_ns += 25 * 10**6
+    first = []
+    real_drain = rig.controller._drain
+
+    def drain(now_ns: int) -> None:
+        real_drain(now_ns)
+        if not first:
+            first.append(rig.controller.counters.frames_received)
+
+    rig.controller._drain = drain  # type: ignore[method-assign]
+    rig.run_for(0.5)
+    assert first and first[0] >= 3  # the waiting frames, drained by the first tick
+    assert rig.state() is NodeState.DISARMED
+    cmds = rig.recorder.motor_commands()
+    assert len(cmds) >= 45 and all(c.zero for c in cmds)
+
+
+# ------------------------------------------------- F7: one log line, armed or not
+def test_bus_down_before_the_first_arming_is_logged_once(
+    rig_factory: RigFactory, caplog: pytest.LogCaptureFixture
+) -> None:
+    """F7: send raises / bus down -> exactly one log line, no traceback; also before the
+    node was ever armed (nothing to stop then, but the operator must be told once)."""
+    rig = rig_factory()
+    rig.run_for(0.3)
+    assert rig.state() is NodeState.DISARMED
+    with caplog.at_level(logging.DEBUG):
+        rig.ctrl_proxy.fail_send = True
+        rig.run_for(0.5)
+    bus_lines = [r for r in caplog.records if "bus error" in r.getMessage()]
+    assert len(bus_lines) == 1, [r.getMessage() for r in caplog.records]
+    assert all(r.exc_info is None and r.exc_text is None for r in caplog.records)
+    assert rig.controller.counters.send_errors >= 50
+    assert rig.state() is NodeState.DISARMED
