@@ -415,7 +415,7 @@ def test_controller_started_on_a_live_bus_comes_up_braked(rig_factory: RigFactor
     rig = rig_factory()
     for t in rig.controller.scheduler.tasks:
         t.offset_ns += 25 * 10**6
-    first = []
+    first: list[int] = []
     real_drain = rig.controller._drain
 
     def drain(now_ns: int) -> None:
