@@ -448,3 +448,36 @@ def test_bus_down_before_the_first_arming_is_logged_once(
     assert all(r.exc_info is None and r.exc_text is None for r in caplog.records)
     assert rig.controller.counters.send_errors >= 50
     assert rig.state() is NodeState.DISARMED
+
+
+# ------------------------------------ docs/protocol.md: NO_NEW_DATA widens the E2E window
+@pytest.mark.parametrize("name", ["WheelEncoders", "ImuYawRate"])
+def test_the_first_sensor_frame_after_4_lost_is_some_lost_not_wrong_sequence(
+    rig_factory: RigFactory, name: str
+) -> None:
+    """docs/protocol.md: every control cycle without a sensor frame widens that stream's
+    E2E window by one (NO_NEW_DATA), so after k lost frames the next one, which jumps k+1,
+    is OK_SOME_LOST, not WRONG_SEQUENCE: no E2E error, and its data is used. Here k = 4,
+    beyond the MaxDeltaCounter of 2 (DISARMED: no watchdog stop to confuse the count)."""
+    from afc_embedded.protocol.codec import FrameClass
+
+    rig = rig_factory()
+    rig.run_for(0.5)
+    assert rig.state() is NodeState.DISARMED
+    codec = rig.controller.codec
+    fid = codec.frame_id(name)
+    left = [4]
+
+    def drop(m: can.Message) -> bool:
+        if m.arbitration_id == fid and left[0] > 0:
+            left[0] -= 1
+            return True
+        return False
+
+    some_lost = codec.counters[(name, FrameClass.OK_SOME_LOST)]
+    rig.plant_proxy.drop = drop
+    rig.run_for(0.2)
+    assert left[0] == 0 and rig.plant_proxy.dropped_of(name) == 4
+    assert codec.counters[(name, FrameClass.WRONG_SEQUENCE)] == 0
+    assert codec.counters[(name, FrameClass.OK_SOME_LOST)] == some_lost + 1
+    assert codec.e2e_error_count() == 0
