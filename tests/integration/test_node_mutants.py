@@ -481,3 +481,42 @@ def test_the_first_sensor_frame_after_4_lost_is_some_lost_not_wrong_sequence(
     assert codec.counters[(name, FrameClass.WRONG_SEQUENCE)] == 0
     assert codec.counters[(name, FrameClass.OK_SOME_LOST)] == some_lost + 1
     assert codec.e2e_error_count() == 0
+
+
+@pytest.mark.parametrize("name", ["WheelEncoders", "ImuYawRate"])
+def test_a_sensor_frame_jumping_3_without_a_silent_cycle_is_wrong_sequence(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch, name: str
+) -> None:
+    """docs/protocol.md: the window grows only on cycles *without* a frame. A frame whose
+    counter jumps by 3 while every cycle brought a frame exceeds the MaxDeltaCounter of 2:
+    WRONG_SEQUENCE (rejected and counted), not OK_SOME_LOST."""
+    from afc_embedded.protocol.codec import FrameClass
+
+    rig = rig_factory()
+    rig.run_for(0.5)
+    plant_codec = rig.plant.codec
+    real = plant_codec.encode
+    jump = [False]
+    forced: list[tuple[int, int]] = []  # (previous counter, forced counter)
+
+    def encode(n: str, values: Any, **kw: Any) -> can.Message:
+        if n == name and jump[0]:
+            jump[0] = False
+            last = rig.plant_proxy.log_of(name)[-1].msg.data[1] & 0x0F
+            forced.append((last, (last + 3) % 16))
+            return real(n, values, counter=(last + 3) % 16)
+        return real(n, values, **kw)
+
+    monkeypatch.setattr(plant_codec, "encode", encode)
+    codec = rig.controller.codec
+    wrong = codec.counters[(name, FrameClass.WRONG_SEQUENCE)]
+    some_lost = codec.counters[(name, FrameClass.OK_SOME_LOST)]
+    errors = codec.e2e_error_count()
+    jump[0] = True
+    while jump[0]:
+        rig.run_for(0.01)  # the plant sends it; the controller's tick at that instant drains it
+    assert rig.plant_proxy.log_of(name)[-1].msg.data[1] & 0x0F == forced[0][1]
+    assert rig.plant_proxy.dropped_of(name) == 0  # every cycle brought a frame
+    assert codec.counters[(name, FrameClass.WRONG_SEQUENCE)] == wrong + 1
+    assert codec.counters[(name, FrameClass.OK_SOME_LOST)] == some_lost
+    assert codec.e2e_error_count() == errors + 1
