@@ -520,3 +520,32 @@ def test_a_sensor_frame_jumping_3_without_a_silent_cycle_is_wrong_sequence(
     assert codec.counters[(name, FrameClass.WRONG_SEQUENCE)] == wrong + 1
     assert codec.counters[(name, FrameClass.OK_SOME_LOST)] == some_lost
     assert codec.e2e_error_count() == errors + 1
+
+
+# --------------------------- W4 / W8: the first sample after a gap is a reference, not a jump
+def test_encoder_samples_after_a_stale_gap_are_not_judged_implausible(
+    rig_factory: RigFactory,
+) -> None:
+    """3 lost encoder frames while driving at over 1 rad/s stop the chair (W4,
+    ENCODER_STALE). The first sample after the gap is a new reference, not a displacement
+    (W8): the plausibility monitor judges nothing from it, so the healthy encoder is not
+    called implausible when the following samples show the wheels still turning."""
+    rig = rig_factory()
+    rig.arm()
+    rig.run_for(4.0)
+    assert rig.wheel_speed() > 1.0
+    fid = rig.controller.codec.frame_id("WheelEncoders")
+    left = [3]
+
+    def drop(m: can.Message) -> bool:
+        if m.arbitration_id == fid and left[0] > 0:
+            left[0] -= 1
+            return True
+        return False
+
+    rig.plant_proxy.drop = drop
+    rig.run_for(0.3)
+    lc = rig.controller.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.ENCODER_STALE)
+    assert left[0] == 0 and rig.controller.encoders.fresh(rig.now_ns)
+    assert rig.controller.counters.plausibility == 0
