@@ -549,3 +549,24 @@ def test_encoder_samples_after_a_stale_gap_are_not_judged_implausible(
     assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.ENCODER_STALE)
     assert left[0] == 0 and rig.controller.encoders.fresh(rig.now_ns)
     assert rig.controller.counters.plausibility == 0
+
+
+# ---------------------------------------- docs/diagnosis.md: the gyro blended into the heading
+def test_the_bank_s_gyro_rate_is_blended_into_the_heading_at_half_weight(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Fault compensation on (the default): the odometry's heading increment is
+    (1 - w) x encoders + w x (bias-corrected gyro) x dt with w = 0.5 (docs/diagnosis.md).
+    With the chair at rest (encoders: no turn) and the bank's gyro rate held at 1 rad/s,
+    the heading belief turns at 0.5 rad/s."""
+    rig = rig_factory()
+    rig.run_for(0.3)
+    node = rig.controller
+    assert node.cfg.fault_compensation
+    monkeypatch.setattr(node.diagnosis, "yaw_rate", lambda gyro: 1.0)
+    phi0 = node.odometry.pose.phi_rad
+    rig.run_for(0.2)  # 20 encoder samples of 10 ms
+    assert rig.wheel_speed() == 0.0
+    assert node.odometry.pose.phi_rad - phi0 == pytest.approx(
+        0.5 * 1.0 * 0.2, abs=0.006
+    )  # +- one sample
