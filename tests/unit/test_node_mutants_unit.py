@@ -54,3 +54,29 @@ def test_every_registered_law_is_the_one_a_live_switch_selects(node: ControllerN
         outputs[name] = _first_step(node.laws[name], node)
         assert outputs[name] == _first_step(build_cascade(CFG, name), node), name
     assert len(set(outputs.values())) == len(outputs), outputs  # each law its own
+
+
+@pytest.mark.parametrize("steps", [1, 2])
+def test_a_frozen_wheel_at_1_5_radps_is_an_acceleration_also_for_inexact_intervals(
+    steps: int,
+) -> None:
+    """P11 through the node: feedback without a sequence number (an inexact interval, as
+    behind a velocity drive) gets the one other interval it may span, no more: a wheel at
+    about 1.5 rad/s whose counts freeze is still beyond the 60 rad/s^2 bound, whether its
+    interval is inferred as one period or two."""
+    from afc_embedded.drives.base import WheelSample
+    from sim_plant.harness import ClosedLoop, LoopOptions
+
+    loop = ClosedLoop(LoopOptions(duration_s=0.1))
+    try:
+        node = loop.controller
+        ms = 1_000_000
+        c = 80  # counts per 10 ms: 80 x 2 pi / 32768 / 0.01 s = 1.53 rad/s
+        for t, counts in [(0, 0), (10, c), (20, 2 * c), (30, 3 * c)]:
+            node._on_encoders(WheelSample((counts, counts), 1, exact=False), t * ms)
+        assert node.counters.plausibility == 0  # steady 1.53 rad/s: fine
+        t_frozen = 30 + 10 * steps
+        node._on_encoders(WheelSample((3 * c, 3 * c), steps, exact=False), t_frozen * ms)
+        assert node.counters.plausibility == 1
+    finally:
+        loop.close()
