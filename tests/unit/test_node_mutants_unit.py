@@ -78,5 +78,9 @@ def test_a_frozen_wheel_at_1_5_radps_is_an_acceleration_also_for_inexact_interva
         t_frozen = 30 + 10 * steps
         node._on_encoders(WheelSample((3 * c, 3 * c), steps, exact=False), t_frozen * ms)
         assert node.counters.plausibility == 1
+        # Each implausible sample counts (the demo report's plausibility_trips): a jump of
+        # two periods' counts in one (0 to 3 rad/s) is the second.
+        node._on_encoders(WheelSample((5 * c, 5 * c), 1, exact=False), (t_frozen + 10) * ms)
+        assert node.counters.plausibility == 2
     finally:
         loop.close()
