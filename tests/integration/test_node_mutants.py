@@ -570,3 +570,25 @@ def test_the_bank_s_gyro_rate_is_blended_into_the_heading_at_half_weight(
     assert node.odometry.pose.phi_rad - phi0 == pytest.approx(
         0.5 * 1.0 * 0.2, abs=0.006
     )  # +- one sample
+
+
+# ------------------------------------------- section 2: the end of the trajectory ends the run
+def test_the_run_lasts_until_the_reference_reaches_the_route_s_end(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The end of the trajectory stops the run (TRAJECTORY_DONE, section 2), not before:
+    with the route cut to its first second, the node is RUNNING for at least that second
+    of reference time, then disarms with TRAJECTORY_DONE."""
+    rig = rig_factory()
+    rig.arm()
+    node = rig.controller
+    monkeypatch.setattr(node.trajectory, "duration_s", 1.0)
+    states = []
+    while node.last_reference is None or node.last_reference.t_s < 1.0:
+        rig.run_for(0.01)
+        states.append(rig.state())
+        assert len(states) < 200
+    assert set(states) == {NodeState.RUNNING}
+    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 5.0)
+    lc = node.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.DISARMED, StopReason.TRAJECTORY_DONE)
