@@ -592,3 +592,17 @@ def test_the_run_lasts_until_the_reference_reaches_the_route_s_end(
     assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 5.0)
     lc = node.lifecycle
     assert (lc.state, lc.reason) == (NodeState.DISARMED, StopReason.TRAJECTORY_DONE)
+
+
+# ---------------------------------------------------- S1: INIT until BOTH sensors are fresh
+@pytest.mark.parametrize("missing", ["ImuYawRate", "WheelEncoders"])
+def test_init_waits_for_both_encoder_and_gyro_data(rig_factory: RigFactory, missing: str) -> None:
+    """S1: INIT until encoder *and* gyro data are fresh, brake commands meanwhile: with one
+    of the two streams absent from power-up, the node never leaves INIT."""
+    rig = rig_factory()
+    fid = rig.plant.codec.frame_id(missing)
+    rig.plant_proxy.drop = lambda m: m.arbitration_id == fid
+    rig.run_for(0.5)
+    assert rig.state() is NodeState.INIT
+    cmds = rig.recorder.motor_commands()
+    assert len(cmds) >= 45 and all(c.zero for c in cmds)
