@@ -606,3 +606,35 @@ def test_init_waits_for_both_encoder_and_gyro_data(rig_factory: RigFactory, miss
     assert rig.state() is NodeState.INIT
     cmds = rig.recorder.motor_commands()
     assert len(cmds) >= 45 and all(c.zero for c in cmds)
+
+
+# ------------------------------ W1 / R2: after a brake-at-once stop, nothing but BRAKE
+def test_release_right_after_an_encoder_stale_stop_sends_nothing_but_brake(
+    rig_factory: RigFactory,
+) -> None:
+    """W1: an ENCODER_STALE stop brakes at once and nothing non-zero follows, even when the
+    frames come back; here the run switch is also released at once, so the node goes
+    DISARMED (60 ms debounce) while the braked wheels still turn: still only BRAKE."""
+    rig = rig_factory()
+    rig.arm()
+    rig.run_for(4.0)
+    assert rig.wheel_speed() > 1.0
+    fid = rig.controller.codec.frame_id("WheelEncoders")
+    left = [3]
+
+    def drop(m: can.Message) -> bool:
+        if m.arbitration_id == fid and left[0] > 0:
+            left[0] -= 1
+            return True
+        return False
+
+    rig.plant_proxy.drop = drop
+    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 0.1)
+    assert rig.controller.lifecycle.reason is StopReason.ENCODER_STALE
+    t_stop = rig.now_ns
+    rig.supervisor.run = False
+    assert rig.run_until(lambda: rig.state() is NodeState.DISARMED, 0.2)
+    assert rig.wheel_speed() > 0.1  # still turning when the node disarms
+    rig.run_for(0.3)
+    after = rig.commands_after(t_stop)
+    assert len(after) >= 30 and all(c.zero for c in after), [c for c in after if not c.zero][:3]
