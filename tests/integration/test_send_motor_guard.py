@@ -1,0 +1,213 @@
+"""The last line of defence in front of the bus (docs/safety.md, F6 and R2): whatever the
+node hands to the MotorCommand encoder, a set-point beyond the 24 V supply is clamped to
+24 V, and a non-finite one never reaches the bus: the frame is BRAKE at 0 V. (Clamping a
+NaN with min/max would give a full-scale 24 V set-point.) The frames are decoded with
+cantools from the DBC alone."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, cast
+
+import can
+import cantools
+import pytest
+
+from afc_embedded.runtime.lifecycle import NodeState, StopReason
+
+from .conftest import Rig
+
+RigFactory = Callable[..., Rig]
+DBC = cantools.database.load_file(
+    str(Path(__file__).resolve().parents[2] / "dbc" / "afc_wheelchair.dbc")
+)
+SUPPLY_V = 24.0  # the documented supply limit of every MotorCommand
+MODE_BRAKE, MODE_VOLTAGE = 0, 1  # MotorCommand.Mode's value table in the DBC
+
+
+def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[dict[str, Any]]:
+    """``_send_motor`` once; the ``name`` frames it sent, decoded with cantools."""
+    node = rig.controller
+    sent: list[can.Message] = []
+    real_send = node.bus.send
+
+    def capture(msg: can.Message, timeout: float | None = None) -> None:
+        sent.append(msg)
+        real_send(msg, timeout)
+
+    node.bus.send = capture  # type: ignore[method-assign]
+    try:
+        node._send_motor(mode, volts, rig.now_ns)
+    finally:
+        node.bus.send = real_send  # type: ignore[method-assign]
+    spec = DBC.get_message_by_name(name)  # type: ignore[union-attr]
+    out = []
+    for m in sent:
+        if m.arbitration_id == spec.frame_id:
+            decoded = spec.decode(bytes(m.data), decode_choices=False)
+            assert isinstance(decoded, dict)
+            out.append(decoded)
+    return out
+
+
+def _sent_motor_command(rig: Rig, mode: int, volts: tuple[float, float]) -> dict[str, Any]:
+    frames = _sent(rig, mode, volts, "MotorCommand")
+    assert len(frames) == 1, frames
+    return frames[0]
+
+
+def _armed(rig_factory: RigFactory) -> Rig:
+    rig = rig_factory()
+    rig.arm()
+    rig.run_for(0.5)
+    return rig
+
+
+@pytest.mark.parametrize("volts", [(30.0, -30.0), (-25.0, 24.5), (1e9, -1e9)])
+def test_a_set_point_beyond_the_supply_is_clamped_to_24_v(
+    rig_factory: RigFactory, volts: tuple[float, float]
+) -> None:
+    f = _sent_motor_command(_armed(rig_factory), MODE_VOLTAGE, volts)
+    assert f["Mode"] == MODE_VOLTAGE
+    want = tuple(math.copysign(SUPPLY_V, v) for v in volts)
+    assert (f["LeftSetpoint"], f["RightSetpoint"]) == pytest.approx(want, abs=0.01)
+
+
+@pytest.mark.parametrize(
+    "volts", [(math.nan, 1.0), (1.0, math.nan), (math.inf, 0.0), (0.0, -math.inf)]
+)
+def test_a_non_finite_set_point_goes_out_as_brake_at_0_v(
+    rig_factory: RigFactory, volts: tuple[float, float]
+) -> None:
+    f = _sent_motor_command(_armed(rig_factory), MODE_VOLTAGE, volts)
+    assert f["Mode"] == MODE_BRAKE
+    assert (f["LeftSetpoint"], f["RightSetpoint"]) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("volts", "counted"), [((1.0, 0.0), 1), ((0.0, -1.0), 1), ((2.0, 3.0), 1), ((0.0, 0.0), 0)]
+)
+def test_every_command_that_moves_a_wheel_is_counted(
+    rig_factory: RigFactory, volts: tuple[float, float], counted: int
+) -> None:
+    # The count is the witness of "no movement before arming" (S1): one wheel is enough.
+    rig = _armed(rig_factory)
+    n0 = rig.controller.counters.nonzero_commands
+    _sent_motor_command(rig, MODE_VOLTAGE, volts)
+    assert rig.controller.counters.nonzero_commands - n0 == counted
+
+
+def test_reference_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair(
+    rig_factory: RigFactory,
+) -> None:
+    # ReferenceState is telemetry: a reference beyond its signals' DBC ranges (RefTime up to
+    # 655 s, RefX and RefY within +-32 m) goes out saturated, and the run goes on.
+    rig = _armed(rig_factory)
+    node = rig.controller
+    assert node.last_reference is not None
+    far = replace(node.last_reference, t_s=1000.0, x_m=100.0, y_m=-100.0)
+    node.last_reference = far
+    frames = _sent(rig, MODE_VOLTAGE, (1.0, 1.0), "ReferenceState")
+    assert len(frames) == 1, frames
+    f = frames[0]
+    assert f["RefTime"] == pytest.approx(655.0, abs=0.01)
+    assert (f["RefX"], f["RefY"]) == pytest.approx((32.0, -32.0), abs=0.01)
+    rig.run_for(0.05)
+    assert rig.controller.counters.not_finite == 0
+    assert rig.state() is NodeState.RUNNING
+
+
+class _QueueFull:
+    """The bus's send, failing with ENOBUFS (transmit queue full) for chosen frame ids."""
+
+    def __init__(self, rig: Rig, ids: set[int]) -> None:
+        self.node, self.ids = rig.controller, ids
+        self.real = rig.controller.bus.send
+
+    def __call__(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id in self.ids:
+            raise can.CanOperationError("Failed to transmit: [Errno 105] No buffer space")
+        self.real(msg, timeout)
+
+
+def test_commands_stuck_in_a_full_queue_stop_the_chair_though_telemetry_goes_out(
+    rig_factory: RigFactory,
+) -> None:
+    # Documented (docs/hil.md): a safe stop when the drive command of 3 consecutive control
+    # ticks (30 ms) could not be sent. Frames that are not the drive's command (here every
+    # ReferenceState goes out) neither count towards it nor reset it.
+    rig = _armed(rig_factory)
+    node = rig.controller
+    mid = node.codec.frame_id("MotorCommand")
+    node.bus.send = _QueueFull(rig, {mid})  # type: ignore[method-assign]
+    errors0, sent0 = node.counters.send_errors, node.counters.frames_sent
+    for tick in range(1, 4):
+        rig.run_for(0.010)
+        running = rig.state() is NodeState.RUNNING
+        assert running is (tick < 3), (tick, node.lifecycle)
+    lc = node.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.BUS_ERROR)
+    # Each failed send counted once; each frame that did go out counted once.
+    assert node.counters.send_errors - errors0 == 3
+    assert node.counters.frames_sent - sent0 >= 2  # ReferenceState of the first two ticks
+
+
+def test_each_send_is_counted_once(rig_factory: RigFactory) -> None:
+    rig = _armed(rig_factory)
+    node = rig.controller
+    values = {"RefTime": 1.0, "RefX": 0.5, "RefY": 0.2, "RefHeading": 0.1}
+    msg = node.codec.encode("ReferenceState", values)
+    sent0, errors0 = node.counters.frames_sent, node.counters.send_errors
+    node._send_msg("ReferenceState", msg)
+    assert (node.counters.frames_sent - sent0, node.counters.send_errors - errors0) == (1, 0)
+    node.bus.send = _QueueFull(rig, {msg.arbitration_id})  # type: ignore[method-assign]
+    node._send_msg("ReferenceState", msg)
+    assert (node.counters.frames_sent - sent0, node.counters.send_errors - errors0) == (1, 1)
+
+
+def test_controller_status_reports_the_last_tick_in_milliseconds(rig_factory: RigFactory) -> None:
+    # ControllerStatus.LastCycleTime (docs/protocol.md: ms, 0.05 ms resolution): one control
+    # tick of this node takes well under a millisecond here, never the 25 ms saturation.
+    rig = _armed(rig_factory)
+    rig.run_for(0.5)
+    frames = rig.recorder.of("ControllerStatus")
+    assert frames
+    times = [float(rig.recorder.raw_signals(f)["LastCycleTime"]) for f in frames[-5:]]
+    assert all(0.0 <= t < 5.0 for t in times), times
+
+
+def test_tracking_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair(
+    rig_factory: RigFactory,
+) -> None:
+    # TrackingState (pose, page 0; errors, page 1) is telemetry too: beyond +-32 m it goes
+    # out saturated (the DBC's range is +-32.767 m), and the run goes on.
+    rig = _armed(rig_factory)
+    node = rig.controller
+    o = node.odometry
+    node.odometry = replace(o, pose=replace(o.pose, x_m=100.0, y_m=-100.0))
+    node.last_errors = (100.0, -100.0, 0.0)
+    sent: list[can.Message] = []
+    real_send = node.bus.send
+
+    def capture(msg: can.Message, timeout: float | None = None) -> None:
+        sent.append(msg)
+        real_send(msg, timeout)
+
+    node.bus.send = capture  # type: ignore[method-assign]
+    try:
+        node._send_tracking(rig.now_ns)
+    finally:
+        node.bus.send = real_send  # type: ignore[method-assign]
+    spec = DBC.get_message_by_name("TrackingState")  # type: ignore[union-attr]
+    pages = {}
+    for m in sent:
+        if m.arbitration_id == spec.frame_id:
+            d = spec.decode(bytes(m.data), decode_choices=False)
+            assert isinstance(d, dict)
+            pages[int(cast(int, d["Page"]))] = d
+    assert (pages[0]["PoseX"], pages[0]["PoseY"]) == pytest.approx((32.0, -32.0), abs=0.01)
+    assert (pages[1]["XError"], pages[1]["YError"]) == pytest.approx((32.0, -32.0), abs=0.01)
+    assert node._trip is StopReason.NONE
