@@ -380,6 +380,20 @@ def encoder_silence_trial(
         rig.close()
 
 
+class DropNext:
+    """A proxy's ``drop`` filter: drops the next ``n`` frames with id ``frame_id``, then
+    none; ``left`` is how many are still to be dropped."""
+
+    def __init__(self, frame_id: int, n: int) -> None:
+        self.frame_id, self.left = frame_id, n
+
+    def __call__(self, m: can.Message) -> bool:
+        if m.arbitration_id == self.frame_id and self.left > 0:
+            self.left -= 1
+            return True
+        return False
+
+
 @dataclass(frozen=True)
 class LossTrial:
     tripped: bool
@@ -396,16 +410,7 @@ def lost_frames_trial(n_lost: int, onset_s: float, plant_offset_ns: int) -> Loss
     try:
         rig.arm()
         rig.run_for(onset_s)
-        enc_id = rig.plant.codec.frame_id("WheelEncoders")
-        left = [n_lost]
-
-        def drop(m: can.Message) -> bool:
-            if m.arbitration_id == enc_id and left[0] > 0:
-                left[0] -= 1
-                return True
-            return False
-
-        rig.plant_proxy.drop = drop
+        rig.plant_proxy.drop = DropNext(rig.plant.codec.frame_id("WheelEncoders"), n_lost)
         rig.run_for(0.3)
         lc = rig.controller.lifecycle
         c = rig.controller.codec.counters

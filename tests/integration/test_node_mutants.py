@@ -18,7 +18,7 @@ from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from sim_plant.model import ChairParams
 
 from . import conftest
-from .conftest import T_NS, Rig
+from .conftest import T_NS, DropNext, Rig
 
 RigFactory = Callable[..., Rig]
 MODE_VOLTAGE = 1
@@ -466,18 +466,11 @@ def test_the_first_sensor_frame_after_4_lost_is_some_lost_not_wrong_sequence(
     assert rig.state() is NodeState.DISARMED
     codec = rig.controller.codec
     fid = codec.frame_id(name)
-    left = [4]
-
-    def drop(m: can.Message) -> bool:
-        if m.arbitration_id == fid and left[0] > 0:
-            left[0] -= 1
-            return True
-        return False
-
+    drop = DropNext(fid, 4)
     some_lost = codec.counters[(name, FrameClass.OK_SOME_LOST)]
     rig.plant_proxy.drop = drop
     rig.run_for(0.2)
-    assert left[0] == 0 and rig.plant_proxy.dropped_of(name) == 4
+    assert drop.left == 0 and rig.plant_proxy.dropped_of(name) == 4
     assert codec.counters[(name, FrameClass.WRONG_SEQUENCE)] == 0
     assert codec.counters[(name, FrameClass.OK_SOME_LOST)] == some_lost + 1
     assert codec.e2e_error_count() == 0
@@ -535,19 +528,12 @@ def test_encoder_samples_after_a_stale_gap_are_not_judged_implausible(
     rig.run_for(4.0)
     assert rig.wheel_speed() > 1.0
     fid = rig.controller.codec.frame_id("WheelEncoders")
-    left = [3]
-
-    def drop(m: can.Message) -> bool:
-        if m.arbitration_id == fid and left[0] > 0:
-            left[0] -= 1
-            return True
-        return False
-
+    drop = DropNext(fid, 3)
     rig.plant_proxy.drop = drop
     rig.run_for(0.3)
     lc = rig.controller.lifecycle
     assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.ENCODER_STALE)
-    assert left[0] == 0 and rig.controller.encoders.fresh(rig.now_ns)
+    assert drop.left == 0 and rig.controller.encoders.fresh(rig.now_ns)
     assert rig.controller.counters.plausibility == 0
 
 
@@ -620,14 +606,7 @@ def test_release_right_after_an_encoder_stale_stop_sends_nothing_but_brake(
     rig.run_for(4.0)
     assert rig.wheel_speed() > 1.0
     fid = rig.controller.codec.frame_id("WheelEncoders")
-    left = [3]
-
-    def drop(m: can.Message) -> bool:
-        if m.arbitration_id == fid and left[0] > 0:
-            left[0] -= 1
-            return True
-        return False
-
+    drop = DropNext(fid, 3)
     rig.plant_proxy.drop = drop
     assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 0.1)
     assert rig.controller.lifecycle.reason is StopReason.ENCODER_STALE

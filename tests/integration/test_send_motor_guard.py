@@ -28,8 +28,9 @@ SUPPLY_V = 24.0  # the documented supply limit of every MotorCommand
 MODE_BRAKE, MODE_VOLTAGE = 0, 1  # MotorCommand.Mode's value table in the DBC
 
 
-def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[dict[str, Any]]:
-    """``_send_motor`` once; the ``name`` frames it sent, decoded with cantools."""
+def _decoded_sends(rig: Rig, send: Callable[[], None], name: str) -> list[dict[str, Any]]:
+    """Call ``send`` (one of the node's send steps); the ``name`` frames it put on the bus,
+    decoded with cantools from the DBC."""
     node = rig.controller
     sent: list[can.Message] = []
     real_send = node.bus.send
@@ -40,7 +41,7 @@ def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[di
 
     node.bus.send = capture  # type: ignore[method-assign]
     try:
-        node._send_motor(mode, volts, rig.now_ns)
+        send()
     finally:
         node.bus.send = real_send  # type: ignore[method-assign]
     spec = DBC.get_message_by_name(name)  # type: ignore[union-attr]
@@ -51,6 +52,11 @@ def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[di
             assert isinstance(decoded, dict)
             out.append(decoded)
     return out
+
+
+def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[dict[str, Any]]:
+    """``_send_motor`` once; the ``name`` frames it sent, decoded."""
+    return _decoded_sends(rig, lambda: rig.controller._send_motor(mode, volts, rig.now_ns), name)
 
 
 def _sent_motor_command(rig: Rig, mode: int, volts: tuple[float, float]) -> dict[str, Any]:
@@ -189,25 +195,8 @@ def test_tracking_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair
     o = node.odometry
     node.odometry = replace(o, pose=replace(o.pose, x_m=100.0, y_m=-100.0))
     node.last_errors = (100.0, -100.0, 0.0)
-    sent: list[can.Message] = []
-    real_send = node.bus.send
-
-    def capture(msg: can.Message, timeout: float | None = None) -> None:
-        sent.append(msg)
-        real_send(msg, timeout)
-
-    node.bus.send = capture  # type: ignore[method-assign]
-    try:
-        node._send_tracking(rig.now_ns)
-    finally:
-        node.bus.send = real_send  # type: ignore[method-assign]
-    spec = DBC.get_message_by_name("TrackingState")  # type: ignore[union-attr]
-    pages = {}
-    for m in sent:
-        if m.arbitration_id == spec.frame_id:
-            d = spec.decode(bytes(m.data), decode_choices=False)
-            assert isinstance(d, dict)
-            pages[int(cast(int, d["Page"]))] = d
+    frames = _decoded_sends(rig, lambda: node._send_tracking(rig.now_ns), "TrackingState")
+    pages = {int(cast(int, d["Page"])): d for d in frames}
     assert (pages[0]["PoseX"], pages[0]["PoseY"]) == pytest.approx((32.0, -32.0), abs=0.01)
     assert (pages[1]["XError"], pages[1]["YError"]) == pytest.approx((32.0, -32.0), abs=0.01)
     assert node._trip is StopReason.NONE
