@@ -103,7 +103,13 @@ class BusHealth:
         return t
 
     def send_failed(self, e: BaseException, tick: int, command: bool) -> bool:
-        """Count a failed send (``command``: a drive command frame); True: stop now."""
+        """Count a failed send (``command``: a drive command frame); True: stop now.
+
+        The streak counts control ticks in which at least one command frame could not be
+        queued; a tick without such a failure ends it. A frame that did go out in the same
+        tick does not: with two command frames per tick (one per ODrive axis), a queue that
+        always refuses the second one must still stop the chair.
+        """
         if not is_enobufs(e):
             return True
         self.enobufs += 1
@@ -114,9 +120,3 @@ class BusHealth:
             self._fail_ticks = self._fail_ticks + 1 if consecutive else 1
             self._last_fail_tick = tick
         return self._fail_ticks >= ENOBUFS_TICKS
-
-    def send_ok(self, command: bool) -> None:
-        if not command:
-            return
-        self._fail_ticks = 0
-        self._last_fail_tick = None

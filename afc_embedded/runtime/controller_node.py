@@ -174,6 +174,9 @@ class ControllerNode:
         self.last_errors = (0.0, 0.0, 0.0)
         self.last_volts = (0.0, 0.0)
         self._bus_error_logged = False
+        self._plant_fault_logged = False  # "not arming: driver FAULT", once per episode
+        # LastCycleTime saturates at its DBC maximum: a longer tick is still reported.
+        self._cycle_time_max_ms = codec.signal_range("ControllerStatus", "LastCycleTime")[1]
         self._drive_key: tuple[int, int] = (0, 0)
         self._drive_streak = 0
         self._drive_confirmed: tuple[int, int] | None = None
@@ -329,7 +332,7 @@ class ControllerNode:
             log.error("encoder implausible during the stop ramp (%s): braking", verdict.value)
             self._ramp = None  # a ramp needs trustworthy wheel speeds
         over = verdict is Verdict.OVERSPEED
-        self._trip = StopReason.PLAUSIBILITY if over else StopReason.ENCODER_IMPLAUSIBLE
+        self._raise_trip(StopReason.PLAUSIBILITY if over else StopReason.ENCODER_IMPLAUSIBLE)
 
     def _on_drive(self, sig: dict[str, float], now_ns: int) -> None:
         # Debounce the arming input: a run/release value counts only after ARM_DEBOUNCE
@@ -359,12 +362,18 @@ class ControllerNode:
         else:
             self._consecutive_overruns = 0
         if self._consecutive_overruns >= self.cfg.safety.overrun_budget:
-            self._trip = StopReason.OVERRUN
+            self._raise_trip(StopReason.OVERRUN)
 
     def _check_drive(self, now_ns: int) -> None:
         # The drive's own health (heartbeat, fault, enable state): a trip for this tick.
         reason = self.drive_if.fault(now_ns, self.lifecycle.state)
-        if reason is not StopReason.NONE and self._trip is StopReason.NONE:
+        if reason is not StopReason.NONE:
+            self._raise_trip(reason)
+
+    def _raise_trip(self, reason: StopReason) -> None:
+        # One reason per tick: the first trip found wins (docs/safety.md, "Which reason").
+        # A lying encoder is found first (in the receive), so its stop brakes at once.
+        if self._trip is StopReason.NONE:
             self._trip = reason
 
     def _lifecycle_inputs(self, now_ns: int) -> LifecycleInputs:
@@ -373,13 +382,24 @@ class ControllerNode:
         gyro_ok = self.gyro.fresh(now_ns) or not self.cfg.drive.gyro
         drive_ok = self.drive.fresh(now_ns)
         trip = self._trip
-        if trip is StopReason.NONE and self.lifecycle.state is NodeState.RUNNING:
-            if not enc_ok:
+        if self.lifecycle.state is NodeState.RUNNING:
+            if trip is not StopReason.NONE:
+                pass  # the first trip found in a tick is the one reported
+            elif not enc_ok:
                 trip = StopReason.ENCODER_STALE
             elif not gyro_ok:
                 trip = StopReason.GYRO_STALE
             elif self._plant_refuses(now_ns):
                 trip = StopReason.PLANT_FAULT
+        elif self._plant_faulted(now_ns):
+            # A driver in FAULT: no arming, and no leaving SAFE_STOP/FAULT, until it clears.
+            if trip is StopReason.NONE:
+                trip = StopReason.PLANT_FAULT
+            if not self._plant_fault_logged:
+                log.warning("the motor driver reports FAULT: not arming until it clears")
+                self._plant_fault_logged = True
+        else:
+            self._plant_fault_logged = False
         done = False
         if self.lifecycle.state is NodeState.RUNNING:
             t_ref = self._ref_clock.tau((now_ns - self._arm_ns) / 1e9)
@@ -410,6 +430,11 @@ class ControllerNode:
         if state == DRIVER_TIMEOUT and (now_ns - self._arm_ns) > 0.3e9:
             return self.plant_status.rx_ns is not None and self.plant_status.rx_ns > self._arm_ns
         return state == DRIVER_FAULT
+
+    def _plant_faulted(self, now_ns: int) -> bool:
+        if not self.plant_status.fresh(now_ns):
+            return False
+        return int(self.plant_status.values.get("DriverState", 0)) == DRIVER_FAULT
 
     def _on_transition(self, prev: Lifecycle, now_ns: int) -> None:
         new = self.lifecycle
@@ -573,7 +598,7 @@ class ControllerNode:
             msgs += drv.commands(tick) if tick is not None else drv.shutdown()
         except ValueError as e:  # strict encode: a value we cannot represent is not sent
             log.error("not sending the %s drive command: %s", drv.kind, e)
-            self._trip = StopReason.NOT_FINITE
+            self._raise_trip(StopReason.NOT_FINITE)
             return
         for msg in msgs:
             self._send_msg(drv.kind, msg)
@@ -583,7 +608,7 @@ class ControllerNode:
             msg = self.codec.encode(name, values)
         except ValueError as e:  # strict encode: a value we cannot represent is not sent
             log.error("not sending %s: %s", name, e)
-            self._trip = StopReason.NOT_FINITE
+            self._raise_trip(StopReason.NOT_FINITE)
             return
         self._send_msg(name, msg)
 
@@ -597,7 +622,6 @@ class ControllerNode:
             if self.bus_health.send_failed(e, self.counters.ticks, command):
                 self._bus_error(f"send {name} failed: {e}")
             return
-        self.bus_health.send_ok(name == self.drive_if.kind)
         self.counters.frames_sent += 1
         if self.frame_tap is not None:
             msg.timestamp = time.time()
@@ -632,7 +656,7 @@ class ControllerNode:
                 "E2EErrors": min(self.codec.e2e_error_count(), 65535),
                 "Overruns": min(self.scheduler.overruns(), 255),
                 "LawFallbacks": min(self.counters.law_fallbacks, 15),
-                "LastCycleTime": min(st.exec_last_ns / 1e6, 25.0),
+                "LastCycleTime": min(st.exec_last_ns / 1e6, self._cycle_time_max_ms),
             },
         )
 

@@ -5,7 +5,10 @@ INIT -> DISARMED -> RUNNING -> SAFE_STOP (latched) / FAULT. Two rules carry the 
   request that is already present at power-up (a stuck joystick switch, a replayed log)
   never starts the chair;
 - leaving SAFE_STOP or FAULT needs valid data and the run request released; the chair then
-  sits DISARMED until a fresh active edge.
+  sits DISARMED until a fresh active edge;
+- a run request refused because of a trip (a motor driver reporting FAULT, a lying encoder)
+  is spent: the chair does not start by itself when the cause clears, the request must be
+  released and pressed again.
 """
 
 from __future__ import annotations
@@ -80,6 +83,8 @@ def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
         seen = lc.release_seen or released
         if not u.drive_fresh:
             seen = False  # a lost supervisor forgets the release: re-arm from scratch
+        if u.trip is not StopReason.NONE and u.run_request:
+            seen = False  # a request refused for a fault is spent: release, press again
         can_arm = (
             seen
             and u.drive_fresh

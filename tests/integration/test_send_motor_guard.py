@@ -176,7 +176,7 @@ def test_each_send_is_counted_once(rig_factory: RigFactory) -> None:
 
 def test_controller_status_reports_the_last_tick_in_milliseconds(rig_factory: RigFactory) -> None:
     # ControllerStatus.LastCycleTime (docs/protocol.md: ms, 0.05 ms resolution): one control
-    # tick of this node takes well under a millisecond here, never the 25 ms saturation.
+    # tick of this node takes well under a millisecond here (long ticks: test_node_decisions).
     rig = _armed(rig_factory)
     rig.run_for(0.5)
     frames = rig.recorder.of("ControllerStatus")

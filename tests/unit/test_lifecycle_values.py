@@ -52,3 +52,19 @@ def test_a_trip_latches_with_no_release_seen() -> None:
     assert step_lifecycle(stopped, OK) == Lifecycle(
         NodeState.DISARMED, StopReason.ENCODER_STALE, True, 3
     )
+
+
+def test_a_run_request_refused_for_a_trip_is_spent() -> None:
+    # A press while a trip holds the chair (a driver in FAULT) does not arm, and it does not
+    # arm later either when the trip clears with the switch still held: release, press again.
+    lc = Lifecycle(NodeState.DISARMED, StopReason.NONE, True, 1)
+    refused = LifecycleInputs(True, True, True, False, trip=StopReason.PLANT_FAULT)
+    lc = step_lifecycle(lc, refused)
+    assert lc == Lifecycle(NodeState.DISARMED, StopReason.NONE, False, 1)
+    assert step_lifecycle(lc, RUN) == lc  # still held, trip gone: no arming
+    lc = step_lifecycle(step_lifecycle(lc, OK), RUN)
+    assert lc == Lifecycle(NodeState.RUNNING, StopReason.NONE, False, 2)
+    # A trip without a run request leaves a release already seen alone.
+    quiet = LifecycleInputs(True, True, False, False, trip=StopReason.PLANT_FAULT)
+    seen = Lifecycle(NodeState.DISARMED, StopReason.NONE, True, 1)
+    assert step_lifecycle(seen, quiet) == seen
