@@ -33,23 +33,27 @@ from can.interfaces.virtual import VirtualBus, channels_lock
 __all__ = ["FastVirtualBus", "receiver_copy"]
 
 
+_new_message = can.Message.__new__
+
+
 def receiver_copy(msg: can.Message, timestamp: float, channel: object, is_rx: bool) -> can.Message:
-    """What ``VirtualBus.send`` hands one receiver, built without ``deepcopy``."""
-    return can.Message(
-        timestamp=timestamp,
-        arbitration_id=msg.arbitration_id,
-        is_extended_id=msg.is_extended_id,
-        is_remote_frame=msg.is_remote_frame,
-        is_error_frame=msg.is_error_frame,
-        channel=channel,  # type: ignore[arg-type]
-        dlc=msg.dlc,
-        data=bytearray(msg.data),
-        is_fd=msg.is_fd,
-        is_rx=is_rx,
-        bitrate_switch=msg.bitrate_switch,
-        error_state_indicator=msg.error_state_indicator,
-        check=False,
-    )
+    """What ``VirtualBus.send`` hands one receiver, built without ``deepcopy``: every slot
+    of :class:`can.Message` set directly (what its ``__init__`` does with ``check=False``,
+    without the keyword-argument call; ``tests/unit/test_fast_virtual.py`` compares them)."""
+    m = _new_message(can.Message)
+    m.timestamp = timestamp
+    m.arbitration_id = msg.arbitration_id
+    m.is_extended_id = msg.is_extended_id
+    m.is_remote_frame = msg.is_remote_frame
+    m.is_error_frame = msg.is_error_frame
+    m.channel = channel  # type: ignore[assignment]
+    m.dlc = msg.dlc
+    m.data = bytearray(msg.data)
+    m.is_fd = msg.is_fd
+    m.is_rx = is_rx
+    m.bitrate_switch = msg.bitrate_switch
+    m.error_state_indicator = msg.error_state_indicator
+    return m
 
 
 class _RxQueue(queue.SimpleQueue):  # type: ignore[type-arg]
@@ -97,27 +101,40 @@ class FastVirtualBus(VirtualBus):
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         if timeout is not None and timeout <= 0:
-            self._check_if_open()
+            if not self._open:
+                self._check_if_open()  # raises, with python-can's own error
             accept = self._accept
+            get = self.queue.get_nowait
             while True:
                 try:
-                    msg = self.queue.get_nowait()
+                    msg = get()
                 except queue.Empty:
                     return None
-                if accept is None or _accepted(accept, msg):  # else: as if never queued
+                if (  # _accepted, inline: this runs for every frame of every node
+                    accept is None
+                    or msg.is_error_frame
+                    or (not msg.is_extended_id and msg.arbitration_id in accept)
+                ):  # else: as if never queued
+                    if self._filters is None:
+                        return msg
                     return msg if self._matches_filters(msg) else None
         return super().recv(timeout)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._check_if_open()
+        if not self._open:
+            self._check_if_open()  # raises, with python-can's own error
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         all_sent = True
+        own = self.queue
+        # _accepted, inline: error frames always pass, extended ids never pass a filter
+        err, ext, fid = msg.is_error_frame, msg.is_extended_id, msg.arbitration_id
         for bus_queue in self.channel:
-            if bus_queue is self.queue and not self.receive_own_messages:
+            if bus_queue is own and not self.receive_own_messages:
                 continue
-            if not _accepted(getattr(bus_queue, "accept", None), msg):
+            accept = getattr(bus_queue, "accept", None)
+            if accept is not None and not err and (ext or fid not in accept):
                 continue  # that bus's kernel filter would drop it
-            m = receiver_copy(msg, timestamp, self.channel_id, bus_queue is not self.queue)
+            m = receiver_copy(msg, timestamp, self.channel_id, bus_queue is not own)
             try:
                 bus_queue.put(m, block=True, timeout=timeout)
             except queue.Full:

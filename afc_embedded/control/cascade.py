@@ -134,13 +134,21 @@ class TrackingCascade:
             fallback = ostatus.fallback
         left, ul, sl = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, sr = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
-        status = LawStatus(
-            clamped=ostatus.clamped + sl.clamped + sr.clamped,
-            finite=ostatus.finite and sl.finite and sr.finite,
-            regime=ostatus.regime,
-            values=ostatus.values,
-            fallback=fallback,
-        )
+        if (
+            sl.clamped
+            or sr.clamped
+            or not (sl.finite and sr.finite)
+            or fallback != ostatus.fallback
+        ):
+            status = LawStatus(
+                clamped=ostatus.clamped + sl.clamped + sr.clamped,
+                finite=ostatus.finite and sl.finite and sr.finite,
+                regime=ostatus.regime,
+                values=ostatus.values,
+                fallback=fallback,
+            )
+        else:
+            status = ostatus  # the same five fields: the statuses are immutable, reuse it
         new = CascadeState(outer_state, left, right, targets, body, s.ticks + 1, ostatus, limiter)
         return new, (ul, ur), status
 

@@ -32,7 +32,15 @@ from afc_embedded.protocol.e2e import (
     parse_data_id_list,
 )
 from afc_embedded.protocol.errors import DbcError, EncodeError, UnknownMessageError
-from afc_embedded.protocol.packer import FastPacker
+from afc_embedded.protocol.packer import (
+    ACCEPT_ENUM,
+    ACCEPT_FLOAT,
+    ACCEPT_INT,
+    EncodeRule,
+    FastDecoder,
+    FastEncoder,
+    FastPacker,
+)
 
 __all__ = [
     "ACCEPTED_CLASSES",
@@ -201,6 +209,8 @@ class _Message:
         "data_id_list",
         "dbc",
         "defaults",
+        "fast_decode",
+        "fast_encode",
         "frame_id",
         "multiplexer",
         "name",
@@ -260,6 +270,15 @@ class _Message:
             for page in sig.pages or ():
                 pages.setdefault(page, set()).add(sig.name)
         self.page_signals: dict[int, frozenset[str]] = {k: frozenset(v) for k, v in pages.items()}
+        # The packer's compiled forms (packer.py): the good path of encode and decode.
+        self.fast_decode: FastDecoder | None = None
+        self.fast_encode: FastEncoder | None = None
+        if self.packer is not None:
+            self.fast_decode = self.packer.compile_decoder()
+            rules = _encode_rules(self.signals, self.plain_signals)
+            if rules is not None:
+                e2e = frozenset(self.signals) - self.plain_signals
+                self.fast_encode = self.packer.compile_encoder(rules, e2e)
 
         send_type = _enum_attribute(dbc, SEND_TYPE_ATTRIBUTE, "Cyclic")
         cycle = attributes.get(CYCLE_TIME_ATTRIBUTE)
@@ -532,6 +551,21 @@ class WheelchairCodec:
         msg = self._by_name.get(name)
         if msg is None:
             raise EncodeError(f"unknown message {name!r}")
+        fast = msg.fast_encode
+        if fast is not None and counter is None:
+            # Every signal given, each a number in range that needs no conversion: the
+            # compiled packer; anything else (None) takes the checking path below.
+            raw = fast(signals)
+            if raw is not None:
+                payload = FramePayload(raw)
+                if msg.sender is not None:
+                    msg.sender.protect(payload)
+                return can.Message(
+                    arbitration_id=msg.frame_id,
+                    is_extended_id=False,
+                    dlc=FRAME_LENGTH,
+                    data=payload,
+                )
         values: dict[str, int | float] = {}
         sig_specs = msg.signals
         for key, value in signals.items():
@@ -630,11 +664,11 @@ class WheelchairCodec:
             counter = data[1] & 0x0F
         else:
             frame_class = FrameClass.OK
-        packer = spec.packer
+        fast = spec.fast_decode
         try:
-            if packer is not None:
+            if fast is not None:
                 # One pass: unpack, scale, then the same checks as below (set_limits).
-                checked = packer.decode_checked(data)
+                checked = fast(data)
                 if checked is None:
                     return self._reject(spec, FrameClass.DECODE_ERROR, ts)
                 self.counters[(spec.name, frame_class)] += 1
@@ -687,6 +721,25 @@ class WheelchairCodec:
     def e2e_error_count(self) -> int:
         """Rejected frames on protected ids since construction (all rejected classes)."""
         return self._e2e_errors
+
+
+def _encode_rules(
+    signals: Mapping[str, _Signal], plain: frozenset[str]
+) -> dict[str, EncodeRule] | None:
+    """What the compiled encoder may take as it is, per signal: the inline rule of
+    ``encode`` (a float or an int for a scaled signal, an int for an integer one) and an int
+    of the value table for an enum; None if a signal fits none (a scaled enum)."""
+    rules: dict[str, EncodeRule] = {}
+    for name in plain:
+        sig = signals[name]
+        if sig.choices is not None:
+            if not sig.is_integer:
+                return None
+            rules[name] = (ACCEPT_ENUM, frozenset(sig.choices), sig.encode_lo, sig.encode_hi)
+        else:
+            accept = ACCEPT_INT if sig.is_integer else ACCEPT_FLOAT
+            rules[name] = (accept, None, sig.encode_lo, sig.encode_hi)
+    return rules
 
 
 def _physical(message: str, sig: _Signal, value: object) -> int | float:

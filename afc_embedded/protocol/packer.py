@@ -16,6 +16,7 @@ test_packer.py`` checks it against cantools, bit for bit, on every message it ac
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from cantools.database.can import Message as DbcMessage
@@ -26,6 +27,14 @@ from cantools.database.conversion import (
 )
 
 PAYLOAD_BYTES = 8
+
+# How the encoder may take a caller's value as it is (the codec's rules; anything else
+# goes through the codec's general, checking path): a float signal takes a float or an int,
+# an integer signal an int, an enum signal an int of its value table.
+ACCEPT_FLOAT, ACCEPT_INT, ACCEPT_ENUM = "float", "int", "enum"
+EncodeRule = tuple[str, frozenset[int] | None, float, float]  # (accept, values, lo, hi)
+FastEncoder = Callable[[Mapping[str, Any]], bytes | None]
+FastDecoder = Callable[[bytes | bytearray], dict[str, int | float] | None]
 
 
 # Per signal, what a decoded value may be: (integer, allowed values or None, lowest, highest).
@@ -133,6 +142,93 @@ class FastPacker:
         """What :meth:`decode_checked` accepts, per signal: (integer, allowed values or None,
         lowest, highest). Given once by the codec, which owns these rules."""
         self._checked = tuple(f + limits[f[0]] for f in self._fields)
+
+    # ------------------------------------------------------- compiled, straight-line forms
+    # The same packing as encode/decode_checked, unrolled into one generated function per
+    # message: no loop, no tuple unpacking, constants bound at compile time. The tick sends
+    # and receives a few frames every 10 ms, and these loops were a large part of it.
+    # tests/unit/test_packer.py holds the compiled forms to the loops and to cantools.
+
+    def compile_encoder(
+        self, rules: Mapping[str, EncodeRule], zero: frozenset[str]
+    ) -> FastEncoder | None:
+        """A function ``values -> payload`` for a caller's dict holding exactly the signals
+        of ``rules``, each acceptable as it is; it returns None for anything else (a
+        missing, extra or defaulted signal, another type, out of range, NaN), so that the
+        caller's general path decides, with its own error. ``zero``: signals packed as 0
+        (the E2E fields, written by the protection afterwards)."""
+        env: dict[str, Any] = {}
+        fetch, checks, packs = [], [], []
+        names = [f[0] for f in self._fields]
+        if set(names) != set(rules) | zero or set(rules) & zero:
+            return None
+        for i, (name, start, mask, _sign, kind, scale, offset, _conv) in enumerate(self._fields):
+            if name in zero:
+                continue
+            if kind not in (_IDENTITY, _LINEAR):
+                return None
+            accept, allowed, lo, hi = rules[name]
+            env.update(
+                {f"L{i}": lo, f"H{i}": hi, f"A{i}": allowed, f"K{i}": scale, f"O{i}": offset}
+            )
+            fetch.append(f"        v{i} = values[{name!r}]")
+            if accept == ACCEPT_FLOAT:
+                bad_type = f"(type(v{i}) is not float and type(v{i}) is not int)"
+            elif accept == ACCEPT_INT:
+                bad_type = f"type(v{i}) is not int"
+            elif accept == ACCEPT_ENUM and allowed is not None:
+                bad_type = f"type(v{i}) is not int or v{i} not in A{i}"
+            else:
+                return None
+            checks.append(f"    if {bad_type} or not L{i} <= v{i} <= H{i}:\n        return None")
+            raw = f"round(v{i})" if kind == _IDENTITY else f"round((v{i} - O{i}) / K{i})"
+            packs.append(f"(({raw} & {mask}) << {start})")
+        src = "\n".join(
+            [
+                "def encode(values):",
+                f"    if len(values) != {len(rules)}:",
+                "        return None",
+                "    try:",
+                *fetch,
+                "    except KeyError:",
+                "        return None",
+                *checks,
+                f"    return ({' | '.join(packs) or '0'}).to_bytes({PAYLOAD_BYTES}, 'little')",
+            ]
+        )
+        exec(compile(src, f"<packer encode {sorted(rules)}>", "exec"), env)
+        fn: FastEncoder = env["encode"]
+        return fn
+
+    def compile_decoder(self) -> FastDecoder:
+        """:meth:`decode_checked` as one straight-line function (after :meth:`set_limits`)."""
+        checked = self._checked
+        assert checked is not None, "set_limits first"
+        env: dict[str, Any] = {"_from": int.from_bytes}
+        lines = ["def decode(data):", "    w = _from(data, 'little')"]
+        out = []
+        for i, row in enumerate(checked):
+            name, start, mask, sign, kind, scale, offset, conv, integer, allowed, lo, hi = row
+            env.update({f"L{i}": lo, f"H{i}": hi, f"A{i}": allowed, f"K{i}": scale})
+            env.update({f"O{i}": offset, f"C{i}": conv})
+            lines.append(f"    r = (w >> {start}) & {mask}")
+            if sign:
+                lines.append(f"    if r & {sign}:\n        r -= {mask + 1}")
+            if kind == _IDENTITY:
+                value = "r"
+            elif kind == _LINEAR:
+                value = f"r * K{i} + O{i}"
+            else:
+                value = f"C{i}.raw_to_scaled(r, False)"
+            lines.append(f"    v{i} = {'int' if integer else 'float'}({value})")
+            if integer and allowed is not None:
+                lines.append(f"    if v{i} not in A{i}:\n        return None")
+            lines.append(f"    if not L{i} <= v{i} <= H{i}:\n        return None")
+            out.append(f"{name!r}: v{i}")
+        lines.append("    return {" + ", ".join(out) + "}")
+        exec(compile("\n".join(lines), "<packer decode>", "exec"), env)
+        fn: FastDecoder = env["decode"]
+        return fn
 
     def decode_checked(self, data: bytes | bytearray) -> dict[str, int | float] | None:
         """:meth:`decode`, then each value as ``int`` (integer signals) or ``float``, or None
