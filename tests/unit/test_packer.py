@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+from typing import Any
 
 import cantools
 import pytest
@@ -106,15 +107,15 @@ def _codec_pair() -> tuple[WheelchairCodec, WheelchairCodec]:
     return fast, slow
 
 
-def _caller_values(codec: WheelchairCodec, name: str, rng: random.Random) -> dict[str, object]:
-    msg = DB.get_message_by_name(name)
+def _caller_values(codec: WheelchairCodec, name: str, rng: random.Random) -> dict[str, Any]:
+    msg = DB.get_message_by_name(name)  # type: ignore[union-attr]
     values = _random_values(msg, rng)
     return {k: values[k] for k in codec.signal_names(name)}
 
 
-def _outcome(codec: WheelchairCodec, name: str, values: dict[str, object]) -> object:
+def _outcome(codec: WheelchairCodec, name: str, values: dict[str, Any]) -> object:
     try:
-        return bytes(codec.encode(name, values).data)  # type: ignore[arg-type]
+        return bytes(codec.encode(name, values).data)
     except ValueError as e:
         return (type(e), str(e))
 
@@ -146,7 +147,7 @@ def test_the_compiled_encoder_leaves_every_odd_input_to_the_general_path(name: s
     rng = random.Random(7 + len(name))
     base = _caller_values(fast, name, rng)
     first = next(iter(base))
-    cases: list[dict[str, object]] = [
+    cases: list[dict[str, Any]] = [
         {k: v for k, v in base.items() if k != first},
         {**base, "NoSuchSignal": 0},
     ]
@@ -194,4 +195,4 @@ def test_the_compiled_decoder_is_the_checked_loop(msg: cantools.database.can.Mes
 
 def _full(s: cantools.database.can.Signal) -> float:
     """The largest physical value the signal's bits hold (unsigned, no table)."""
-    return float(s.conversion.raw_to_scaled((1 << s.length) - 1, False))
+    return float(s.conversion.raw_to_scaled((1 << s.length) - 1, False))  # type: ignore[arg-type]
