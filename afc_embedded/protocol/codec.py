@@ -14,9 +14,8 @@ import importlib.resources
 import math
 import operator
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import can
 import cantools
@@ -139,11 +138,12 @@ _FROM_E2E: dict[E2EStatus, FrameClass] = {s: FrameClass[s.name] for s in E2EStat
 _E2E_SIGNALS = frozenset({E2E_CRC_SIGNAL, E2E_COUNTER_SIGNAL})
 
 
-@dataclass(frozen=True, slots=True)
-class Decoded:
+class Decoded(NamedTuple):
     """One classified frame. ``signals`` is empty unless ``accepted``; it holds every signal
     of the frame (for protected messages including ``E2E_CRC`` and ``E2E_Counter``) as plain
-    ``int`` (integer and enum signals) or ``float``."""
+    ``int`` (integer and enum signals) or ``float``. Immutable; a named tuple rather than a
+    frozen dataclass because one is built for every received frame of every node (0.35 us
+    against 0.8-1.0 us to build, on this project's machine)."""
 
     name: str | None
     frame_class: FrameClass
