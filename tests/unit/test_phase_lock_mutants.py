@@ -199,3 +199,21 @@ def test_only_timestamped_feedback_frames_are_locked_to(ignored: can.Message) ->
     lock, shift, _ = _one_tick(3_000_000, taps=(ignored,))
     assert lock.last_error_ns == 2_500_000
     assert shift == 750_000
+
+
+@pytest.mark.parametrize(("age_ns", "error_ns"), [(3_000_000, 2_500_000), (100_000, -400_000)])
+def test_phase_error_is_age_minus_lead_to_the_ns_on_an_odd_period(
+    age_ns: int, error_ns: int
+) -> None:
+    # An odd period in ns (1/75 s = 13 333 333 ns): the error is still exactly the frame's
+    # age minus the 0.5 ms lead, a whole number of ns, and the shift 0.3 times it.
+    period = 13_333_333
+    deadline = FRAME_NS + age_ns
+    task = PeriodicTask("control", period, lambda _t: None)
+    lock = PhaseLock(task, [FEEDBACK], lambda: deadline, wall_now_ns=lambda: deadline)
+    lock.tap(_frame(FRAME_S))
+    task.next_deadline_ns = deadline
+    task.fn(deadline)
+    assert lock.last_error_ns == error_ns
+    assert type(lock.last_error_ns) is int
+    assert deadline - task.next_deadline_ns == int(0.3 * error_ns)
