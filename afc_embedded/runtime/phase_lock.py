@@ -36,7 +36,7 @@ class PhaseLock:
         self.ids = frozenset(feedback_ids)
         self._now = clock_now_ns
         self._wall = wall_now_ns
-        self.lead_ns = int(lead_s * 1e9)
+        self.lead_ns = round(lead_s * 1e9)  # rounded: int() cut 65 us to 64 999 ns
         self.gain = gain
         self.newest_wall_ns: int | None = None
         self.last_error_ns = 0
@@ -61,7 +61,9 @@ class PhaseLock:
             return  # no recent frame (a gap, a stall): nothing to lock to this period
         err = (age - self.lead_ns + p // 2) % p - p // 2  # in [-P/2, P/2)
         self.last_error_ns = err
-        shift = max(-p // 4, min(p // 4, int(self.gain * err)))
+        shift = max(
+            -(p // 4), min(p // 4, int(self.gain * err))
+        )  # -(p // 4): at most P/4 both ways
         # An old frame (err > 0): run earlier; a frame just arrived (err < 0): later.
         self.task.next_deadline_ns -= shift
         if abs(err) > 200_000:  # outside +-0.2 ms: not (yet) locked

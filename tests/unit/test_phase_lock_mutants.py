@@ -217,3 +217,32 @@ def test_phase_error_is_age_minus_lead_to_the_ns_on_an_odd_period(
     assert lock.last_error_ns == error_ns
     assert type(lock.last_error_ns) is int
     assert deadline - task.next_deadline_ns == int(0.3 * error_ns)
+
+
+# ------------------------------------------------ the two defects the triage found, fixed
+def _task(period_ns: int) -> PeriodicTask:
+    return PeriodicTask("control", period_ns, lambda _t: None)
+
+
+@pytest.mark.parametrize("lead_us", [65, 1, 999, 12345, 99_999])
+def test_the_lead_is_rounded_to_the_nanosecond(lead_us: int) -> None:
+    # int(65e-6 * 1e9) is 64 999: a whole-microsecond lead must be that many microseconds.
+    lock = PhaseLock(_task(P), [FEEDBACK], lambda: 0, lead_s=lead_us * 1e-6, wall_now_ns=lambda: 0)
+    assert lock.lead_ns == lead_us * 1000
+
+
+@pytest.mark.parametrize("age_frac", [0.05, 0.3, 0.45, 0.55, 0.7, 0.95])
+def test_a_correction_is_at_most_a_quarter_period_both_ways_on_an_odd_period(
+    age_frac: float,
+) -> None:
+    # P = 13 333 333 ns (75 Hz): a quarter is 3 333 333 ns either way; the floor of -P/4
+    # allowed 3 333 334 ns towards later.
+    period = 13_333_333
+    deadline = FRAME_NS + round(age_frac * period)
+    task = _task(period)
+    lock = PhaseLock(task, [FEEDBACK], lambda: deadline, gain=1.0, wall_now_ns=lambda: deadline)
+    lock.tap(_frame(FRAME_S))
+    task.next_deadline_ns = deadline
+    task.fn(deadline)
+    shift = deadline - task.next_deadline_ns
+    assert abs(shift) <= 3_333_333, (age_frac, shift, lock.last_error_ns)
