@@ -13,8 +13,8 @@ Which law and which inner loop a controller name means is decided in ``registry.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Protocol
+from dataclasses import fields, replace
+from typing import Any, NamedTuple, Protocol
 
 from afc_embedded.control.inner_pid import PidState, SingularPerturbationPid
 from afc_embedded.control.kinematics import wheel_setpoints, wheel_setpoints_for
@@ -46,16 +46,24 @@ class OuterLaw(Protocol):
     ) -> tuple[Any, BodyCommand, LawStatus]: ...
 
 
-@dataclass(frozen=True, slots=True)
-class CascadeState:
+_STILL = WheelSpeeds(0.0, 0.0)
+_NO_BODY = BodyCommand(0.0, 0.0)
+_NO_STATUS = LawStatus()
+_NO_LIMITER = LimiterState()
+
+
+class CascadeState(NamedTuple):
+    """Immutable; a named tuple because one is built every control tick. The defaults are
+    shared instances of immutable types."""
+
     outer: Any
     left: PidState
     right: PidState
-    targets: WheelSpeeds = field(default_factory=lambda: WheelSpeeds(0.0, 0.0))
-    body: BodyCommand = field(default_factory=lambda: BodyCommand(0.0, 0.0))
+    targets: WheelSpeeds = _STILL
+    body: BodyCommand = _NO_BODY
     ticks: int = 0
-    outer_status: LawStatus = field(default_factory=LawStatus)
-    limiter: LimiterState = field(default_factory=LimiterState)
+    outer_status: LawStatus = _NO_STATUS
+    limiter: LimiterState = _NO_LIMITER
 
 
 class TrackingCascade:
@@ -159,7 +167,7 @@ class TrackingCascade:
         targets = _clamp(targets, self.max_target)
         left, ul, _ = self.inner.step(s.left, targets.left_radps, wheels.left_radps, self.dt)
         right, ur, _ = self.inner.step(s.right, targets.right_radps, wheels.right_radps, self.dt)
-        return replace(s, left=left, right=right, targets=targets), (ul, ur)
+        return s._replace(left=left, right=right, targets=targets), (ul, ur)
 
 
 def _clamp(t: WheelSpeeds, lim: float) -> WheelSpeeds:

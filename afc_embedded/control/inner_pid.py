@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from afc_embedded.control.types import LawStatus
 
@@ -68,9 +69,9 @@ class SingularPerturbationPidParams:
         return self.epsilon * self.k3
 
 
-@dataclass(frozen=True, slots=True)
-class PidState:
-    """Integrator (V), filtered measurement derivative (rad/s^2), last measurement."""
+class PidState(NamedTuple):
+    """Integrator (V), filtered measurement derivative (rad/s^2), last measurement.
+    Immutable; a named tuple because two are built every control tick."""
 
     integral_v: float = 0.0
     d_filtered: float = 0.0

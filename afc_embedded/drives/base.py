@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import can
 
@@ -41,9 +42,9 @@ class WheelSample:
     exact: bool = True
 
 
-@dataclass(frozen=True, slots=True)
-class DriveCommandTick:
-    """The node's decision for this tick, as the adapter sees it."""
+class DriveCommandTick(NamedTuple):
+    """The node's decision for this tick, as the adapter sees it (a named tuple: one is
+    built every control tick)."""
 
     state: NodeState
     brake: bool

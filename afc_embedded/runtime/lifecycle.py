@@ -13,8 +13,8 @@ INIT -> DISARMED -> RUNNING -> SAFE_STOP (latched) / FAULT. Two rules carry the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from enum import IntEnum
+from typing import NamedTuple
 
 
 class NodeState(IntEnum):
@@ -47,9 +47,9 @@ class StopReason(IntEnum):
 FAULT_REASONS = frozenset({StopReason.PLAUSIBILITY, StopReason.PLANT_FAULT})
 
 
-@dataclass(frozen=True, slots=True)
-class LifecycleInputs:
-    """One tick's view of the world, already reduced to booleans by the node."""
+class LifecycleInputs(NamedTuple):
+    """One tick's view of the world, already reduced to booleans by the node (a named
+    tuple, like :class:`Lifecycle`: both are built every control tick)."""
 
     sensors_fresh: bool
     drive_fresh: bool
@@ -62,8 +62,7 @@ class LifecycleInputs:
     standstill: bool = True
 
 
-@dataclass(frozen=True, slots=True)
-class Lifecycle:
+class Lifecycle(NamedTuple):
     state: NodeState = NodeState.INIT
     reason: StopReason = StopReason.NONE
     # True once the run request has been seen inactive on a fresh DriveCommand stream.
@@ -96,7 +95,7 @@ def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
         )
         if can_arm and lc.release_seen:
             return Lifecycle(NodeState.RUNNING, StopReason.NONE, False, lc.arm_count + 1)
-        return replace(lc, release_seen=seen)
+        return lc._replace(release_seen=seen)
     if lc.state is NodeState.RUNNING:
         reason = _running_trip(u)
         if reason is StopReason.TRAJECTORY_DONE:
