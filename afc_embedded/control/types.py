@@ -1,17 +1,19 @@
 """Value types shared by the pure control laws, the planner and the runtime.
 
-SI units throughout: metres, radians, seconds. All types are frozen: a law takes
-them in and hands new ones out, it never mutates its inputs.
+SI units throughout: metres, radians, seconds. All types are immutable: a law takes
+them in and hands new ones out, it never mutates its inputs. The ones built every control
+tick (pose, reference sample, measurement, body command, wheel speeds) are named tuples,
+which build in a third of a frozen dataclass's time; the others are frozen dataclasses.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 
-@dataclass(frozen=True, slots=True)
-class Pose:
+class Pose(NamedTuple):
     """Planar pose of the chair's axle centre in the world frame."""
 
     x_m: float
@@ -19,8 +21,7 @@ class Pose:
     phi_rad: float
 
 
-@dataclass(frozen=True, slots=True)
-class ReferenceSample:
+class ReferenceSample(NamedTuple):
     """The virtual (desired) robot at one instant: pose, velocities, their rates, curvature.
 
     ``dkappa_dt_1pms`` is the time derivative of curvature (1/(m s)); the ANTIFRAGILE law
@@ -43,8 +44,7 @@ class ReferenceSample:
         return Pose(self.x_m, self.y_m, self.phi_rad)
 
 
-@dataclass(frozen=True, slots=True)
-class Measured:
+class Measured(NamedTuple):
     """What the controller believes about the chair: odometry pose and body rates."""
 
     pose: Pose
@@ -52,16 +52,14 @@ class Measured:
     omega_radps: float
 
 
-@dataclass(frozen=True, slots=True)
-class BodyCommand:
+class BodyCommand(NamedTuple):
     """Outer-loop output: commanded linear and angular velocity of the chair body."""
 
     v_mps: float
     omega_radps: float
 
 
-@dataclass(frozen=True, slots=True)
-class WheelSpeeds:
+class WheelSpeeds(NamedTuple):
     """Wheel angular velocities (rad/s), left and right."""
 
     left_radps: float

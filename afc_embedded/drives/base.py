@@ -27,8 +27,7 @@ from afc_embedded.runtime.lifecycle import NodeState, StopReason
 COUNT_MODULUS = 1 << 24
 
 
-@dataclass(frozen=True, slots=True)
-class WheelSample:
+class WheelSample(NamedTuple):
     """One feedback sample: cumulative wheel counts and the feedback periods since the last.
 
     ``exact``: the periods come from a sequence number the sender puts in the frame (this

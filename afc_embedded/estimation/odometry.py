@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from afc_embedded.control.types import Pose, WheelGeometry
 
@@ -31,8 +32,9 @@ class OdometryParams:
             raise ValueError("odometry: counts_per_rev and count_modulus must be > 0")
 
 
-@dataclass(frozen=True, slots=True)
-class OdometryState:
+class OdometryState(NamedTuple):
+    """Immutable; a named tuple because one is built every control tick."""
+
     pose: Pose
     counts: tuple[int, int] | None = None
     v_mps: float = 0.0

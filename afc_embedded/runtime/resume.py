@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -53,8 +53,7 @@ class ReferenceClock:
         if k >= 1.0:
             return ref
         dk = 1.0 / self.ramp_s
-        return replace(
-            ref,
+        return ref._replace(
             v_mps=k * ref.v_mps,
             omega_radps=k * ref.omega_radps,
             a_mps2=k * k * ref.a_mps2 + dk * ref.v_mps,

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -114,7 +113,7 @@ def test_reference_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chai
     rig = _armed(rig_factory)
     node = rig.controller
     assert node.last_reference is not None
-    far = replace(node.last_reference, t_s=1000.0, x_m=100.0, y_m=-100.0)
+    far = node.last_reference._replace(t_s=1000.0, x_m=100.0, y_m=-100.0)
     node.last_reference = far
     frames = _sent(rig, MODE_VOLTAGE, (1.0, 1.0), "ReferenceState")
     assert len(frames) == 1, frames
@@ -193,7 +192,7 @@ def test_tracking_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair
     rig = _armed(rig_factory)
     node = rig.controller
     o = node.odometry
-    node.odometry = replace(o, pose=replace(o.pose, x_m=100.0, y_m=-100.0))
+    node.odometry = o._replace(pose=o.pose._replace(x_m=100.0, y_m=-100.0))
     node.last_errors = (100.0, -100.0, 0.0)
     frames = _decoded_sends(rig, lambda: node._send_tracking(rig.now_ns), "TrackingState")
     pages = {int(cast(int, d["Page"])): d for d in frames}
