@@ -173,15 +173,20 @@ def test_each_send_is_counted_once(rig_factory: RigFactory) -> None:
     assert (node.counters.frames_sent - sent0, node.counters.send_errors - errors0) == (1, 1)
 
 
-def test_controller_status_reports_the_last_tick_in_milliseconds(rig_factory: RigFactory) -> None:
-    # ControllerStatus.LastCycleTime (docs/protocol.md: ms, 0.05 ms resolution): one control
-    # tick of this node takes well under a millisecond here (long ticks: test_node_decisions).
+@pytest.mark.parametrize(("exec_ns", "ms"), [(1_250_000, 1.25), (50_000, 0.05), (0, 0.0)])
+def test_controller_status_reports_the_last_tick_in_milliseconds(
+    rig_factory: RigFactory, exec_ns: int, ms: float
+) -> None:
+    # ControllerStatus.LastCycleTime (docs/protocol.md: ms, 0.05 ms resolution) is the last
+    # control tick's execution time as the scheduler measured it, in ms (long ticks:
+    # test_node_decisions). The time is set here, not measured: a loaded machine makes a
+    # real tick take anything.
     rig = _armed(rig_factory)
-    rig.run_for(0.5)
-    frames = rig.recorder.of("ControllerStatus")
-    assert frames
-    times = [float(rig.recorder.raw_signals(f)["LastCycleTime"]) for f in frames[-5:]]
-    assert all(0.0 <= t < 5.0 for t in times), times
+    node = rig.controller
+    node.scheduler.task("control").stats.exec_last_ns = exec_ns
+    frames = _decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+    assert len(frames) == 1
+    assert frames[0]["LastCycleTime"] == pytest.approx(ms, abs=1e-9)
 
 
 def test_tracking_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair(
