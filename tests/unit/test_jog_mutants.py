@@ -12,6 +12,7 @@ leave open: the exact timing of each phase and which stop (ramp or BRAKE) each a
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -97,9 +98,7 @@ class ScriptedDrive(DriveAdapter):
         return StopReason.DRIVE_LOST if late else StopReason.NONE
 
     def health(self, now_ns: int) -> list[DriveHealth]:
-        return [
-            DriveHealth(w, i + 1, True, self.enabled, "", 0) for i, w in enumerate(("l", "r"))
-        ]
+        return [DriveHealth(w, i + 1, True, self.enabled, "", 0) for i, w in enumerate(("l", "r"))]
 
     def commands(self, tick: DriveCommandTick) -> list[can.Message]:
         self.ticks.append(tick)
@@ -264,7 +263,7 @@ def test_healthy_jog_timing_phase_by_phase() -> None:
     ramp = [t for t in ticks if r[3][1] <= t.t_ns < r[3][1] + r[3][2] * TICK_NS]
     assert ramp[0].t_ns == s(1.81)
     assert ramp[0].left == pytest.approx(1.0)
-    for a, b in zip(ramp, ramp[1:], strict=False):
+    for a, b in itertools.pairwise(ramp):
         assert b.left == pytest.approx(max(0.0, a.left - 1.0 / 0.30 * 0.010), abs=1e-9)
     assert len(ramp) == 30  # 1.0 rad/s at 3.33 rad/s2: 0.3 s, BRAKE when the target is zero
     assert all(t.right == 0.0 for t in ramp)
@@ -348,7 +347,7 @@ def test_stop_request_on_drive_command_ramps_from_that_tick() -> None:
     rig.queue(1.00, "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0})
     ticks = rig.run()
     assert kinds(ticks) == ["brake", "enable", "run L", "ramp", "brake"]
-    assert [t for t in ticks if t.state is NodeState.SAFE_STOP][0].t_ns == s(1.00)
+    assert next(t for t in ticks if t.state is NodeState.SAFE_STOP).t_ns == s(1.00)
     assert rig.verdicts()["encoder left (jog)"].text == "jog ended: stop request on DriveCommand"
     assert ("WheelEncoders", s(1.00)) in rig.drive.decoded  # with the tick's time
 
@@ -372,7 +371,7 @@ def test_drive_fault_ramps_at_once() -> None:
     drive.fault_at_ns = s(1.00)
     ticks = Rig(drive).run()
     assert kinds(ticks) == ["brake", "enable", "run L", "ramp", "brake"]
-    assert [t for t in ticks if t.state is NodeState.SAFE_STOP][0].t_ns == s(1.00)
+    assert next(t for t in ticks if t.state is NodeState.SAFE_STOP).t_ns == s(1.00)
 
 
 def test_overspeed_over_2_5_radps_brakes_at_once() -> None:
