@@ -331,13 +331,16 @@ def test_ctrl_c_at_rest_on_the_first_feedback_brakes_at_once() -> None:
     assert runs(ticks)[2][1] == s(0.31)
 
 
-def test_ctrl_c_with_stale_feedback_brakes_instead_of_ramping() -> None:
+def test_ctrl_c_without_any_feedback_brakes_instead_of_ramping() -> None:
+    # A velocity drive that never enabled and sent no feedback: no feedback is due yet, but
+    # the ramp has nothing to trust, so Ctrl-C brakes at once.
     drive = ScriptedDrive("odrive")
-    drive.feedback = lambda now: now < s(1.00)  # last sample read at 1.00 s
-    rig = Rig(drive, abort_at_s=1.04)  # 40 ms later: stale (the timeout is 0.030 s)
+    drive.never_enable = True
+    drive.feedback = lambda _now: False
+    rig = Rig(drive, abort_at_s=0.50)
     ticks = rig.run()
-    assert kinds(ticks) == ["brake", "enable", "run L", "brake"]
-    assert runs(ticks)[3][1] == s(1.04)
+    assert kinds(ticks) == ["brake", "enable", "brake"]
+    assert runs(ticks)[2][1] == s(0.50)
     assert rig.verdicts()["encoder left (jog)"].text == "jog ended: interrupted"
 
 
