@@ -212,7 +212,7 @@ class JogCheck:
             return f"drive {fault.name}", False
         last = self._last_sample_ns if self._last_sample_ns is not None else self._t0_ns
         feedback_due = run.phase is not Phase.ENABLE or self.drive.kind == "afc"
-        if feedback_due and now_ns - last > self._stale_ns:
+        if feedback_due and now_ns - last >= self._stale_ns:  # stale at the timeout, as Port.fresh
             return f"no wheel feedback for {self.cfg.safety.encoder_timeout_s:g} s", True
         fast = max(abs(w) for w in self._wheel_radps)
         if fast > OVERSPEED_RADPS:
@@ -226,7 +226,7 @@ class JogCheck:
         run.phase, run.since_ns = phase, now_ns
 
     def _stop(self, now_ns: int, run: _Run) -> None:
-        fresh = self._last_sample_ns is not None and now_ns - self._last_sample_ns <= self._stale_ns
+        fresh = self._last_sample_ns is not None and now_ns - self._last_sample_ns < self._stale_ns
         if not fresh:
             self._enter(run, Phase.BRAKE, now_ns)
             return

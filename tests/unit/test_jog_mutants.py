@@ -533,3 +533,32 @@ def test_a_full_one_second_window_is_measured() -> None:
 def test_the_other_wheel_may_turn_a_quarter_of_the_jogged_one(other_rad: float, ok: bool) -> None:
     v = wheel_verdict(_result(other_rad=other_rad, jogged_rad=1.6), 32768)
     assert v.ok is ok, v.line()
+
+
+@pytest.mark.parametrize("kind", ["odrive", "afc"])
+def test_lost_feedback_ends_the_jog_when_it_is_30_ms_old_as_in_the_node(kind: str) -> None:
+    # The jog uses the node's rule (docs/safety.md W4: encoder_timeout_s 0.030 s, stale at
+    # that age: 2 lost 10 ms frames do not trip, the 3rd does). The last sample is read at
+    # 1.00 s: the brake comes on the tick at 1.03 s, not a frame later.
+    drive = ScriptedDrive(kind)
+    drive.feedback = lambda now: now < s(1.00)
+    rig = Rig(drive)
+    ticks = rig.run()
+    assert kinds(ticks) == ["brake", "enable", "run L", "brake"]
+    assert runs(ticks)[3][1] == s(1.03)
+
+
+@pytest.mark.parametrize(("abort_s", "ramped"), [(1.02, True), (1.03, False)])
+def test_a_stop_ramps_only_on_feedback_younger_than_30_ms(abort_s: float, ramped: bool) -> None:
+    # Ctrl-C while the last sample (read at 1.00 s) is 20 ms old: the controlled stop; at
+    # 30 ms old the feedback is stale (W4's rule) and the stop brakes at once.
+    drive = ScriptedDrive("odrive")
+    drive.feedback = lambda now: now < s(1.00)
+    rig = Rig(drive, abort_at_s=abort_s)
+    ticks = rig.run()
+    want = (
+        ["brake", "enable", "run L", "ramp", "brake"]
+        if ramped
+        else ["brake", "enable", "run L", "brake"]
+    )
+    assert kinds(ticks) == want
