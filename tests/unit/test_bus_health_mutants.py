@@ -86,3 +86,39 @@ def test_data_1_is_read_as_controller_state_only_in_a_controller_problem_frame()
     h.on_error_frame(_error_frame(0x008, bytes([0, 0x0C, 0x08, 0, 0, 0, 0, 0])))
     assert h.state == "ERROR_ACTIVE"
     assert h.error_frames == {"lost-arbitration": 1, "protocol": 1}
+
+
+# linux/can/error.h classes (in the id) and the kind each is counted and reported under
+KINDS = [
+    (0x001, "tx-timeout"),
+    (0x002, "lost-arbitration"),
+    (0x008, "protocol"),
+    (0x010, "transceiver"),
+    (0x020, "no-ack"),
+    (0x080, "bus-error"),
+    (0x100, "restarted"),
+]
+
+
+@pytest.mark.parametrize(("cls", "kind"), KINDS)
+def test_each_error_frame_is_counted_under_its_kind_and_logged_once(
+    cls: int, kind: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    # docs/hil.md: counted and logged once per kind, no stop
+    h = BusHealth()
+    with caplog.at_level(logging.WARNING, logger="afc.bus"):
+        for _ in range(3):
+            h.on_error_frame(_error_frame(cls, bytes(8)))
+    assert dict(h.error_frames) == {kind: 3}
+    assert [r.getMessage() for r in caplog.records] == [f"CAN error frame: {kind}"]
+    assert h.take_trip() is None
+
+
+def test_bus_off_is_a_trip_named_bus_off_once() -> None:
+    h = BusHealth()
+    h.on_error_frame(_error_frame(0x040, bytes(8)))
+    h.on_error_frame(_error_frame(0x040, bytes(8)))
+    assert h.error_frames["bus-off"] == 2
+    assert h.state == "BUS_OFF"
+    assert h.take_trip() == "bus-off"
+    assert h.take_trip() is None  # once per event
