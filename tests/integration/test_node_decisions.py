@@ -157,7 +157,7 @@ def test_no_arming_while_the_driver_reports_fault_and_the_request_is_spent(
     assert rig.state() is NodeState.DISARMED, rig.controller.lifecycle
     assert all(c.zero for c in rig.commands_after(t0))
     lines = [r.getMessage() for r in caplog.records if "reports FAULT" in r.getMessage()]
-    assert len(lines) == 1, lines
+    assert lines == ["the motor driver reports FAULT: not arming until it clears"]  # D3
     # The fault clears while the run switch is still held: the chair does not start.
     rig.plant._overcurrent = False
     rig.run_for(0.5)
@@ -277,3 +277,25 @@ def test_odrive_right_axis_commands_refused_by_a_full_queue_stop_the_chair(
     lc = node.lifecycle
     assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.BUS_ERROR)
     assert math.isfinite(node.last_volts[0])
+
+
+# ------------------------------------------------ the run's end counts from the arming
+def test_a_run_armed_late_still_lasts_its_whole_route(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Armed 5 s after power-up, a route cut to 1 s keeps RUNNING for that whole second of
+    reference time and ends with TRAJECTORY_DONE: the end is measured from the arming."""
+    rig = rig_factory()
+    rig.run_for(5.0)
+    rig.arm()
+    node = rig.controller
+    monkeypatch.setattr(node.trajectory, "duration_s", 1.0)
+    states = []
+    while node.last_reference is None or node.last_reference.t_s < 1.0:
+        rig.run_for(0.01)
+        states.append(rig.state())
+        assert len(states) < 200
+    assert set(states) == {NodeState.RUNNING}
+    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 5.0)
+    lc = node.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.DISARMED, StopReason.TRAJECTORY_DONE)
