@@ -75,3 +75,12 @@ def test_a_bad_switch_names_every_law() -> None:
     with pytest.raises(ValueError) as e:
         parse_switch("30:pid")
     assert "LAW one of antifragile, robust, adaptive, resilient, got '30:pid'" in str(e.value)
+
+
+def test_only_the_last_window_ticks_count_before_a_switch() -> None:
+    m = SwitchMonitor(window=2)
+    # A 1.0 rad/s and 3.0 V step early in the run, then five flat ticks.
+    _feed(m, [(0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 3.0, 3.0)] + [(1.0, 1.0, 3.0, 3.0)] * 5)
+    m.switched(5.0, "antifragile", "robust")
+    ev = m.events[0]
+    assert (ev.max_target_step_before, ev.max_volt_step_before) == (0.0, 0.0)
