@@ -84,3 +84,14 @@ def test_only_the_last_window_ticks_count_before_a_switch() -> None:
     m.switched(5.0, "antifragile", "robust")
     ev = m.events[0]
     assert (ev.max_target_step_before, ev.max_volt_step_before) == (0.0, 0.0)
+
+
+def test_a_step_window_ticks_before_the_switch_still_counts() -> None:
+    m = SwitchMonitor(window=2)
+    # The step is the earlier of the last two per-tick changes before the switch.
+    _feed(
+        m, [(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 3.0, 3.0), (1.0, 1.0, 3.0, 3.0)]
+    )
+    m.switched(4.0, "antifragile", "robust")
+    ev = m.events[0]
+    assert (ev.max_target_step_before, ev.max_volt_step_before) == (1.0, 3.0)
