@@ -3,11 +3,24 @@
 docs/diagnosis.md: every encoder sample the plausibility monitor rejects is reported to the
 bank in the same control tick, before the bank sees the sample; the verdict becomes
 ``unavailable`` (FaultDiagnosis.Hypothesis 15) and the filters learn nothing from it.
+FaultDiagnosis carries Probability in [0, 1] and the radii in [0, 0.65] m (the DBC's
+ranges), never NaN or Inf. The bias-corrected gyro feeds the heading only with fault
+compensation on, once the bank has settled.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+from typing import cast
+
+import pytest
+
 from afc_embedded.config import ControllerConfig
+from afc_embedded.control.types import WheelGeometry
+from afc_embedded.estimation.compensation import CompensationState
+from afc_embedded.estimation.diagnosis import BankOutput, DiagnosisBank
+from afc_embedded.estimation.hypotheses import Hypothesis
 from afc_embedded.protocol.codec import WheelchairCodec
 from afc_embedded.runtime.diagnosis_task import DiagnosisTask
 from afc_embedded.runtime.ports import Port
@@ -30,3 +43,87 @@ def test_a_rejected_sample_makes_the_next_tick_say_unavailable() -> None:
     # 15 is UNAVAILABLE in the DBC's FaultDiagnosis.Hypothesis value table.
     assert task.signals(codec)["Hypothesis"] == 15
     assert task.bank.anomalies == 1
+
+
+class _Bank:
+    """Stands in for the bank: only its ``output`` is read by ``signals`` and ``yaw_rate``."""
+
+    def __init__(self, output: BankOutput) -> None:
+        self.output = output
+
+
+def _with_output(task: DiagnosisTask, **changes: object) -> DiagnosisTask:
+    task.bank = cast(DiagnosisBank, _Bank(replace(task.bank.output, **changes)))  # type: ignore[arg-type]
+    return task
+
+
+@pytest.mark.parametrize(
+    ("probability", "sent"),
+    [(0.37, 0.37), (1.5, 1.0), (-0.2, 0.0), (math.nan, 0.0), (math.inf, 0.0)],
+)
+def test_the_probability_sent_is_within_0_and_1_and_never_nan(
+    probability: float, sent: float
+) -> None:
+    task = _with_output(DiagnosisTask(ControllerConfig()), probability=probability)
+    codec = WheelchairCodec.from_dbc()
+    sig = task.signals(codec)
+    assert sig["Probability"] == pytest.approx(sent)
+    codec.encode("FaultDiagnosis", sig)  # a valid frame
+
+
+@pytest.mark.parametrize(
+    ("radius", "sent"),
+    [(0.2, 0.2), (0.9, 0.65), (-0.1, 0.0), (math.nan, 0.0), (-math.inf, 0.0)],
+)
+def test_the_radii_sent_are_within_0_and_0_65_m_and_never_nan(radius: float, sent: float) -> None:
+    task = _with_output(
+        DiagnosisTask(ControllerConfig()), radius_left_m=radius, radius_right_m=0.17
+    )
+    codec = WheelchairCodec.from_dbc()
+    sig = task.signals(codec)
+    assert sig["RadiusLeft"] == pytest.approx(sent)
+    assert sig["RadiusRight"] == pytest.approx(0.17)
+    codec.encode("FaultDiagnosis", sig)  # a valid frame
+
+
+def _gyro(rate: float | None) -> Port:
+    p = Port(30_000_000)
+    if rate is not None:
+        p.put({"YawRate": rate}, 10)
+    return p
+
+
+def test_the_bias_corrected_gyro_goes_to_the_heading_only_when_compensating() -> None:
+    settled = {"hypothesis": Hypothesis.NOMINAL, "settled": True, "gyro_bias_radps": 0.01}
+    on = _with_output(DiagnosisTask(ControllerConfig()), **settled)
+    assert on.compensate
+    assert on.yaw_rate(_gyro(0.25)) == pytest.approx(0.24)  # the rate minus the bias
+    assert on.yaw_rate(_gyro(None)) is None  # no gyro sample yet
+    off_cfg = replace(ControllerConfig(), fault_compensation=False)
+    off = _with_output(DiagnosisTask(off_cfg), **settled)
+    assert off.yaw_rate(_gyro(0.25)) is None
+
+
+@pytest.mark.parametrize(
+    "output",
+    [
+        {"hypothesis": Hypothesis.NOMINAL, "settled": False},  # not settled yet
+        {"hypothesis": Hypothesis.UNAVAILABLE, "settled": True},  # a sensor lies
+    ],
+)
+def test_no_gyro_for_the_heading_before_the_bank_settles_or_while_unavailable(
+    output: dict[str, object],
+) -> None:
+    task = _with_output(DiagnosisTask(ControllerConfig()), gyro_bias_radps=0.01, **output)
+    assert task.compensate
+    assert task.yaw_rate(_gyro(0.25)) is None
+
+
+def test_the_learnt_geometry_is_used_only_when_compensating() -> None:
+    learnt = WheelGeometry(0.16, 0.17, 0.28)
+    on = DiagnosisTask(ControllerConfig())
+    on._comp = CompensationState(1.0, learnt)
+    assert on.geometry() is learnt
+    off = DiagnosisTask(replace(ControllerConfig(), fault_compensation=False))
+    off._comp = CompensationState(1.0, learnt)
+    assert off.geometry() is None  # nominal
