@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 
 from afc_embedded.control.types import WheelSpeeds
-from afc_embedded.runtime.switching import SwitchMonitor, parse_switch
+from afc_embedded.runtime.switching import SwitchMonitor, parse_switch, requested_law
 
 
 def _feed(m: SwitchMonitor, rows: list[tuple[float, float, float, float]]) -> None:
@@ -95,3 +95,9 @@ def test_a_step_window_ticks_before_the_switch_still_counts() -> None:
     m.switched(4.0, "antifragile", "robust")
     ev = m.events[0]
     assert (ev.max_target_step_before, ev.max_volt_step_before) == (1.0, 3.0)
+
+
+def test_controller_select_1_switches_back_to_antifragile() -> None:
+    # ControllerSelect 1 = ANTIFRAGILE (e.g. --switch-at 45:antifragile after another law).
+    assert requested_law(1, "robust") == "antifragile"
+    assert requested_law(1, "adaptive") == "antifragile"
