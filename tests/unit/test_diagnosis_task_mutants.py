@@ -127,3 +127,31 @@ def test_the_learnt_geometry_is_used_only_when_compensating() -> None:
     off = DiagnosisTask(replace(ControllerConfig(), fault_compensation=False))
     off._comp = CompensationState(1.0, learnt)
     assert off.geometry() is None  # nominal
+
+
+def test_the_radii_sent_are_the_banks_on_the_learnt_track_scale() -> None:
+    task = _with_output(DiagnosisTask(ControllerConfig()), radius_left_m=0.2, radius_right_m=0.1)
+    task._comp = CompensationState(1.1, None)
+    assert task.radii() == pytest.approx((0.22, 0.11))
+
+
+class _RecordingBank:
+    """Records what each tick hands the bank."""
+
+    def __init__(self, output: BankOutput) -> None:
+        self.output = output
+        self.steps: list[tuple[object, object, object]] = []
+
+    def step(self, counts: object, rate: object, span: object) -> BankOutput:
+        self.steps.append((counts, rate, span))
+        return self.output
+
+
+def test_a_tick_hands_the_bank_only_the_samples_that_came_in_it() -> None:
+    task = DiagnosisTask(ControllerConfig())
+    bank = _RecordingBank(task.bank.output)
+    task.bank = cast(DiagnosisBank, bank)
+    enc, gyro = _ports(10_000_000, 7)
+    task.tick(10_000_000, enc, gyro)  # both fresh; gyro in phase by default
+    task.tick(20_000_000, enc, gyro)  # nothing new at 20 ms
+    assert bank.steps == [((7, 7), 0.0, None), (None, None, None)]
