@@ -22,7 +22,7 @@ from afc_embedded.estimation.compensation import CompensationState
 from afc_embedded.estimation.diagnosis import BankOutput, DiagnosisBank
 from afc_embedded.estimation.hypotheses import Hypothesis
 from afc_embedded.protocol.codec import WheelchairCodec
-from afc_embedded.runtime.diagnosis_task import DiagnosisTask
+from afc_embedded.runtime.diagnosis_task import DiagnosisTask, bank_params
 from afc_embedded.runtime.ports import Port
 
 
@@ -155,3 +155,21 @@ def test_a_tick_hands_the_bank_only_the_samples_that_came_in_it() -> None:
     task.tick(10_000_000, enc, gyro)  # both fresh; gyro in phase by default
     task.tick(20_000_000, enc, gyro)  # nothing new at 20 ms
     assert bank.steps == [((7, 7), 0.0, None), (None, None, None)]
+
+
+def test_the_bank_takes_the_chairs_nominal_geometry_and_the_diagnosis_overrides() -> None:
+    base = ControllerConfig()
+    cfg = replace(
+        base,
+        geometry=replace(
+            base.geometry, wheel_radius_m=0.25, half_track_m=0.28, encoder_counts_per_rev=4096
+        ),
+        rates=replace(base.rates, control_period_s=0.02),
+        safety=replace(base.safety, max_wheel_speed_radps=6.5),
+        diagnosis={"rows_per_update": 20},
+    )
+    p = bank_params(cfg)
+    assert (p.wheel_radius_m, p.half_track_m, p.counts_per_rev) == (0.25, 0.28, 4096)
+    assert p.control_period_s == 0.02
+    assert p.max_wheel_speed_radps == 6.5
+    assert p.rows_per_update == 20  # the [diagnosis] override
