@@ -140,12 +140,19 @@ class SupervisorNode:
 
     def shutdown(self) -> None:
         """Release the run switch and request a stop on the way out."""
+        stop = {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}
         if self._task is not None:
             with contextlib.suppress(can.CanError, OSError):
                 self._task.stop()
             self._task = None
-        msg = self.codec.encode(
-            "DriveCommand", {"RunRequest": 0, "StopRequest": 1, "TrajectorySelect": 0}
-        )
-        with contextlib.suppress(can.CanError, OSError):
-            self.bus.send(msg)
+            # The kernel stopped somewhere in its 16-counter cycle, which the codec's own
+            # counter did not follow: a lone frame would be REPEATED or out of sequence at
+            # the receiver in 14 of 16 places. Three consecutive counters get it through
+            # wherever the kernel stopped (the first may only re-sync the receiver; one more
+            # covers a receiver that needs a sync frame).
+            msgs = [self.codec.encode("DriveCommand", stop, counter=k) for k in range(3)]
+        else:
+            msgs = [self.codec.encode("DriveCommand", stop)]
+        for msg in msgs:
+            with contextlib.suppress(can.CanError, OSError):
+                self.bus.send(msg)

@@ -70,11 +70,15 @@ def test_periodic_task_mode_keeps_the_counter_running_across_a_change() -> None:
     seen = []
     while (m := rx.recv(timeout=0.0)) is not None:
         d = codec.decode(m)
-        seen.append((d.frame_class, d.signals.get("RunRequest")))
+        seen.append((d.frame_class, d.signals.get("RunRequest"), d.signals.get("StopRequest")))
     tx.shutdown()
     rx.shutdown()
-    # The last frame is the shutdown stop request; every periodic frame before it is OK.
-    periodic = seen[:-1]
+    # The last 3 frames are the shutdown's stop request (3 consecutive counters, since the
+    # kernel stopped anywhere in its cycle); every periodic frame before them is OK, and
+    # the stop gets through.
+    periodic, stop = seen[:-3], seen[-3:]
     assert len(periodic) >= 10
-    assert all(c is FrameClass.OK for c, _ in periodic), periodic
-    assert (FrameClass.OK, 0) in periodic and (FrameClass.OK, 1) in periodic
+    assert all(c is FrameClass.OK for c, _, _ in periodic), periodic
+    assert (FrameClass.OK, 0, 0) in periodic and (FrameClass.OK, 1, 0) in periodic
+    accepted = [s for c, _, s in stop if c in (FrameClass.OK, FrameClass.OK_SOME_LOST)]
+    assert accepted and all(s == 1 for s in accepted), stop

@@ -184,3 +184,24 @@ def test_shutdown_does_not_raise_when_the_bus_refuses_the_stop(error: Exception)
     node = _node(bus, SupervisorScript())
     node.shutdown()  # must not raise
     assert bus.sent == []
+
+
+# ------------------------------ the stop on the way out, after kernel-timed sending (fixed)
+@pytest.mark.parametrize("sync_frames", [0, 1])
+@pytest.mark.parametrize("last", range(16))
+def test_the_stop_on_the_way_out_passes_the_e2e_check_wherever_the_kernel_stopped(
+    last: int, sync_frames: int
+) -> None:
+    """The kernel sent the 16-frame cycle up to counter ``last``, then the node shuts down:
+    a receiver that saw those frames accepts a StopRequest from the shutdown frames."""
+    bus = _FakeBus()
+    node = _node(bus, SupervisorScript(arm_at_s=0.0), kernel_periodic=True)
+    node._tick(0)
+    cycle = bus.periodic[0][0]
+    rx = WheelchairCodec.from_dbc(sync_frames=sync_frames)
+    for k in range(16 * 2 + last + 1):  # two full cycles, then up to ``last``
+        assert rx.decode(cycle[k % 16]).accepted or k == 0
+    node.shutdown()
+    assert bus.task.stopped
+    stops = [rx.decode(m) for m in bus.sent]
+    assert any(d.accepted and d.signals["StopRequest"] == 1 for d in stops), stops
