@@ -122,3 +122,13 @@ def test_bus_off_is_a_trip_named_bus_off_once() -> None:
     assert h.state == "BUS_OFF"
     assert h.take_trip() == "bus-off"
     assert h.take_trip() is None  # once per event
+
+
+def test_a_controller_restart_returns_the_state_to_error_active() -> None:
+    # bus-off, then the kernel's restart (restart-ms or ip link): the reported state is the
+    # CAN controller's again, ERROR_ACTIVE; the trip already taken stays taken.
+    h = BusHealth()
+    h.on_error_frame(_error_frame(0x040, bytes(8)))
+    assert h.state == "BUS_OFF"
+    h.on_error_frame(_error_frame(0x100, bytes(8)))
+    assert h.state == "ERROR_ACTIVE"
