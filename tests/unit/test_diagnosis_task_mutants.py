@@ -9,6 +9,7 @@ from dataclasses import replace
 import pytest
 
 from afc_embedded.config import ControllerConfig, GeometryConfig, RateConfig, SafetyConfig
+from afc_embedded.control.types import WheelGeometry
 from afc_embedded.errors import ConfigError
 from afc_embedded.estimation.compensation import CompensationState
 from afc_embedded.estimation.diagnosis import BankOutput
@@ -110,6 +111,14 @@ def test_the_trace_has_one_entry_per_bank_update_at_its_time() -> None:
 
 def test_a_tick_without_a_new_encoder_sample_keeps_diagnosis_on() -> None:
     task = DiagnosisTask(ControllerConfig())
+    fed: list[object] = []
+    step = task.bank.step
+
+    def spy_step(counts: object, *a: object) -> BankOutput:
+        fed.append(counts)
+        return step(counts, *a)  # type: ignore[arg-type]
+
+    task.bank.step = spy_step  # type: ignore[method-assign,assignment]
     enc, gyro = Port(30_000_000), Port(30_000_000)
     for k in range(5):
         now = k * 10_000_000
@@ -117,4 +126,71 @@ def test_a_tick_without_a_new_encoder_sample_keeps_diagnosis_on() -> None:
             enc.put({"LeftCount": 10 * k, "RightCount": 10 * k}, now)
         gyro.put({"YawRate": 0.0}, now)
         task.tick(now, enc, gyro)
+    assert fed == [(0, 0), (10, 10), None, (30, 30), (40, 40)]  # the old sample is not fed again
     assert not task.failed and task.compensate
+
+
+def _settled(task: DiagnosisTask, hypothesis: Hypothesis, settled: bool = True) -> None:
+    task.bank._out = BankOutput(
+        hypothesis=hypothesis,
+        probability=0.9,
+        probabilities=(0.9, 0.1),
+        radius_left_m=0.3,
+        radius_right_m=0.3,
+        gyro_bias_radps=0.1,
+        settled=settled,
+    )
+
+
+def test_the_yaw_rate_for_the_heading_is_the_gyro_less_its_bias_once_settled() -> None:
+    task = DiagnosisTask(ControllerConfig())
+    gyro = Port(30_000_000)
+    gyro.put({"YawRate": 0.5}, 10)
+    _settled(task, Hypothesis.NOMINAL)
+    assert task.yaw_rate(gyro) == pytest.approx(0.4)
+    assert task.yaw_rate(Port(30_000_000)) is None  # no gyro frame yet
+    _settled(task, Hypothesis.NOMINAL, settled=False)
+    assert task.yaw_rate(gyro) is None
+    _settled(task, Hypothesis.UNAVAILABLE)
+    assert task.yaw_rate(gyro) is None
+    _settled(task, Hypothesis.NOMINAL)
+    task.compensate = False
+    assert task.yaw_rate(gyro) is None
+
+
+def test_no_compensation_no_geometry() -> None:
+    learnt = CompensationState(1.0, WheelGeometry(0.28, 0.3, 0.3))
+    off = DiagnosisTask(replace(ControllerConfig(), fault_compensation=False))
+    off._comp = learnt
+    assert off.geometry() is None
+    on = DiagnosisTask(ControllerConfig())
+    on._comp = learnt
+    assert on.geometry() == WheelGeometry(0.28, 0.3, 0.3)
+
+
+def test_a_rejected_encoder_sample_makes_the_next_tick_unavailable_then_only_that_one() -> None:
+    task = DiagnosisTask(ControllerConfig())
+    calls: list[str] = []
+    step, anomaly = task.bank.step, task.bank.sensor_anomaly
+
+    def spy_step(*a: object) -> BankOutput:
+        calls.append("step")
+        return step(*a)  # type: ignore[arg-type]
+
+    def spy_anomaly() -> BankOutput:
+        calls.append("anomaly")
+        return anomaly()
+
+    task.bank.step = spy_step  # type: ignore[method-assign,assignment]
+    task.bank.sensor_anomaly = spy_anomaly  # type: ignore[method-assign]
+    enc, gyro = Port(30_000_000), Port(30_000_000)
+    for k in range(4):
+        now = k * 10_000_000
+        enc.put({"LeftCount": 10 * k, "RightCount": 10 * k}, now)
+        gyro.put({"YawRate": 0.0}, now)
+        if k == 1:
+            task.sensor_anomaly()
+        task.tick(now, enc, gyro)
+    assert calls == ["step", "anomaly", "step", "step"]
+    assert task.output.hypothesis is Hypothesis.UNAVAILABLE  # the bank's answer to it
+    assert not task.failed
