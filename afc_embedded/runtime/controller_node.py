@@ -422,19 +422,23 @@ class ControllerNode:
             standstill=self._ramp is None,
         )
 
-    def _plant_refuses(self, now_ns: int) -> bool:
+    def _driver_state(self, now_ns: int) -> int | None:
+        """The plant's DriverState, or None without a fresh PlantStatus."""
         if not self.plant_status.fresh(now_ns):
+            return None
+        return int(self.plant_status.values.get("DriverState", 0))
+
+    def _plant_refuses(self, now_ns: int) -> bool:
+        state = self._driver_state(now_ns)
+        if state is None:
             return False
-        state = int(self.plant_status.values.get("DriverState", 0))
         # A timeout stop reported after we armed means our commands are not arriving.
         if state == DRIVER_TIMEOUT and (now_ns - self._arm_ns) > 0.3e9:
             return self.plant_status.rx_ns is not None and self.plant_status.rx_ns > self._arm_ns
         return state == DRIVER_FAULT
 
     def _plant_faulted(self, now_ns: int) -> bool:
-        if not self.plant_status.fresh(now_ns):
-            return False
-        return int(self.plant_status.values.get("DriverState", 0)) == DRIVER_FAULT
+        return self._driver_state(now_ns) == DRIVER_FAULT
 
     def _on_transition(self, prev: Lifecycle, now_ns: int) -> None:
         new = self.lifecycle

@@ -308,6 +308,26 @@ class Rig:
             b.shutdown()
 
 
+def decoded_sends(rig: Rig, send: Callable[[], None], name: str) -> list[dict[str, Any]]:
+    """Call ``send`` (one of the node's send steps); the ``name`` frames it put on the bus,
+    decoded with cantools from the DBC."""
+    node = rig.controller
+    sent: list[can.Message] = []
+    real_send = node.bus.send
+
+    def capture(msg: can.Message, timeout: float | None = None) -> None:
+        sent.append(msg)
+        real_send(msg, timeout)
+
+    node.bus.send = capture  # type: ignore[method-assign]
+    try:
+        send()
+    finally:
+        node.bus.send = real_send  # type: ignore[method-assign]
+    fid = node.codec.frame_id(name)
+    return [rig.recorder.decode_raw(m) for m in sent if m.arbitration_id == fid]
+
+
 def assert_commands_sane(cmds: Sequence[MotorCmd]) -> None:
     """Every MotorCommand on the bus: a known mode, finite, within the 24 V supply."""
     for c in cmds:

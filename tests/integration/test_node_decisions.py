@@ -8,11 +8,9 @@ import logging
 import math
 import time
 from collections.abc import Callable, Iterator
-from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import can
-import cantools
 import pytest
 
 from afc_embedded.drives.cansimple import CanSimpleCodec
@@ -20,13 +18,10 @@ from afc_embedded.runtime import controller_node
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 from afc_embedded.runtime.plausibility import Verdict
 
-from .conftest import Rig
+from .conftest import Rig, decoded_sends
 from .drive_rig import DriveRig
 
 RigFactory = Callable[..., Rig]
-DBC = cantools.database.load_file(
-    str(Path(__file__).resolve().parents[2] / "dbc" / "afc_wheelchair.dbc")
-)
 SIMPLE = CanSimpleCodec.from_dbc()
 MODE_BRAKE = 0  # MotorCommand.Mode
 DRIVE_PERIOD_S = 0.020  # DriveCommand's cycle time
@@ -36,11 +31,6 @@ CYCLE_TIME_MAX_MS = 204.75  # ControllerStatus.LastCycleTime's DBC maximum
 # ODrive CANSimple values (the ODrive documentation's enums)
 AXIS_IDLE, CONTROL_VELOCITY, INPUT_PASSTHROUGH = 1, 2, 1
 SET_INPUT_VEL = 0x0D
-
-
-def _decode(msg: can.Message) -> dict[str, Any]:
-    spec = DBC.get_message_by_frame_id(msg.arbitration_id)  # type: ignore[union-attr]
-    return dict(cast(dict[str, Any], spec.decode(bytes(msg.data), decode_choices=False)))
 
 
 # ---------------------------------------- TrackingState before the first arming: zeros
@@ -192,18 +182,8 @@ def test_last_cycle_time_reports_long_ticks_up_to_the_dbc_maximum(
     rig = rig_factory()
     rig.run_for(0.2)
     node = rig.controller
-    sent: list[can.Message] = []
-    real = node.bus.send
-
-    def capture(msg: can.Message, timeout: float | None = None) -> None:
-        sent.append(msg)
-        real(msg, timeout)
-
-    node.bus.send = capture  # type: ignore[method-assign]
     node._control_task.stats.exec_last_ns = int(tick_ms * 1e6)
-    node._send_status(rig.now_ns)
-    sid = node.codec.frame_id("ControllerStatus")
-    status = [_decode(m) for m in sent if m.arbitration_id == sid]
+    status = decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
     assert len(status) == 1
     assert status[0]["LastCycleTime"] == pytest.approx(reported, abs=0.05)
     assert node.counters.not_finite == 0 and node._trip is StopReason.NONE
@@ -277,25 +257,3 @@ def test_odrive_right_axis_commands_refused_by_a_full_queue_stop_the_chair(
     lc = node.lifecycle
     assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.BUS_ERROR)
     assert math.isfinite(node.last_volts[0])
-
-
-# ------------------------------------------------ the run's end counts from the arming
-def test_a_run_armed_late_still_lasts_its_whole_route(
-    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Armed 5 s after power-up, a route cut to 1 s keeps RUNNING for that whole second of
-    reference time and ends with TRAJECTORY_DONE: the end is measured from the arming."""
-    rig = rig_factory()
-    rig.run_for(5.0)
-    rig.arm()
-    node = rig.controller
-    monkeypatch.setattr(node.trajectory, "duration_s", 1.0)
-    states = []
-    while node.last_reference is None or node.last_reference.t_s < 1.0:
-        rig.run_for(0.01)
-        states.append(rig.state())
-        assert len(states) < 200
-    assert set(states) == {NodeState.RUNNING}
-    assert rig.run_until(lambda: rig.state() is not NodeState.RUNNING, 5.0)
-    lc = node.lifecycle
-    assert (lc.state, lc.reason) == (NodeState.DISARMED, StopReason.TRAJECTORY_DONE)

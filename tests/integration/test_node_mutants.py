@@ -559,13 +559,16 @@ def test_the_bank_s_gyro_rate_is_blended_into_the_heading_at_half_weight(
 
 
 # ------------------------------------------- section 2: the end of the trajectory ends the run
+@pytest.mark.parametrize("armed_after_s", [0.0, 5.0])
 def test_the_run_lasts_until_the_reference_reaches_the_route_s_end(
-    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch, armed_after_s: float
 ) -> None:
     """The end of the trajectory stops the run (TRAJECTORY_DONE, section 2), not before:
     with the route cut to its first second, the node is RUNNING for at least that second
-    of reference time, then disarms with TRAJECTORY_DONE."""
+    of reference time, then disarms with TRAJECTORY_DONE. Armed 5 s after power-up too:
+    the end is measured from the arming."""
     rig = rig_factory()
+    rig.run_for(armed_after_s)
     rig.arm()
     node = rig.controller
     monkeypatch.setattr(node.trajectory, "duration_s", 1.0)

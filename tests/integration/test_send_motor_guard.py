@@ -8,54 +8,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, cast
 
 import can
-import cantools
 import pytest
 
 from afc_embedded.runtime.lifecycle import NodeState, StopReason
 
-from .conftest import Rig
+from .conftest import Rig, decoded_sends
 
 RigFactory = Callable[..., Rig]
-DBC = cantools.database.load_file(
-    str(Path(__file__).resolve().parents[2] / "dbc" / "afc_wheelchair.dbc")
-)
 SUPPLY_V = 24.0  # the documented supply limit of every MotorCommand
 MODE_BRAKE, MODE_VOLTAGE = 0, 1  # MotorCommand.Mode's value table in the DBC
 
 
-def _decoded_sends(rig: Rig, send: Callable[[], None], name: str) -> list[dict[str, Any]]:
-    """Call ``send`` (one of the node's send steps); the ``name`` frames it put on the bus,
-    decoded with cantools from the DBC."""
-    node = rig.controller
-    sent: list[can.Message] = []
-    real_send = node.bus.send
-
-    def capture(msg: can.Message, timeout: float | None = None) -> None:
-        sent.append(msg)
-        real_send(msg, timeout)
-
-    node.bus.send = capture  # type: ignore[method-assign]
-    try:
-        send()
-    finally:
-        node.bus.send = real_send  # type: ignore[method-assign]
-    spec = DBC.get_message_by_name(name)  # type: ignore[union-attr]
-    out = []
-    for m in sent:
-        if m.arbitration_id == spec.frame_id:
-            decoded = spec.decode(bytes(m.data), decode_choices=False)
-            assert isinstance(decoded, dict)
-            out.append(decoded)
-    return out
-
-
 def _sent(rig: Rig, mode: int, volts: tuple[float, float], name: str) -> list[dict[str, Any]]:
     """``_send_motor`` once; the ``name`` frames it sent, decoded."""
-    return _decoded_sends(rig, lambda: rig.controller._send_motor(mode, volts, rig.now_ns), name)
+    return decoded_sends(rig, lambda: rig.controller._send_motor(mode, volts, rig.now_ns), name)
 
 
 def _sent_motor_command(rig: Rig, mode: int, volts: tuple[float, float]) -> dict[str, Any]:
@@ -184,7 +153,7 @@ def test_controller_status_reports_the_last_tick_in_milliseconds(
     rig = _armed(rig_factory)
     node = rig.controller
     node.scheduler.task("control").stats.exec_last_ns = exec_ns
-    frames = _decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+    frames = decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
     assert len(frames) == 1
     assert frames[0]["LastCycleTime"] == pytest.approx(ms, abs=1e-9)
 
@@ -199,7 +168,7 @@ def test_tracking_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair
     o = node.odometry
     node.odometry = o._replace(pose=o.pose._replace(x_m=100.0, y_m=-100.0))
     node.last_errors = (100.0, -100.0, 0.0)
-    frames = _decoded_sends(rig, lambda: node._send_tracking(rig.now_ns), "TrackingState")
+    frames = decoded_sends(rig, lambda: node._send_tracking(rig.now_ns), "TrackingState")
     pages = {int(cast(int, d["Page"])): d for d in frames}
     assert (pages[0]["PoseX"], pages[0]["PoseY"]) == pytest.approx((32.0, -32.0), abs=0.01)
     assert (pages[1]["XError"], pages[1]["YError"]) == pytest.approx((32.0, -32.0), abs=0.01)
