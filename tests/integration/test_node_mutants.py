@@ -620,3 +620,30 @@ def test_release_right_after_an_encoder_stale_stop_sends_nothing_but_brake(
     rig.run_for(0.3)
     after = rig.commands_after(t_stop)
     assert len(after) >= 30 and all(c.zero for c in after), [c for c in after if not c.zero][:3]
+
+
+# ----------------------------------- S11: a drive command the codec refuses is NOT_FINITE
+def test_a_drive_command_the_codec_refuses_stops_the_run_as_not_finite(
+    rig_factory: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The strict encode refusing this tick's drive command (raised while sending, after
+    the tick's lifecycle step) stops the run on the next tick, reported as NOT_FINITE."""
+    from afc_embedded.protocol.errors import EncodeError
+
+    rig = rig_factory()
+    _cruise(rig)
+    drv = rig.controller.drive_if
+    real = drv.commands
+    failed = [0]
+
+    def commands(tick: Any) -> list[can.Message]:
+        if not failed[0]:
+            failed[0] += 1
+            raise EncodeError("MotorCommand.LeftVoltage is not finite: nan")
+        return real(tick)
+
+    monkeypatch.setattr(drv, "commands", commands)
+    rig.run_for(0.2)
+    assert failed[0] == 1
+    lc = rig.controller.lifecycle
+    assert (lc.state, lc.reason) == (NodeState.SAFE_STOP, StopReason.NOT_FINITE)
