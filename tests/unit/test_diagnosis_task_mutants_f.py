@@ -194,3 +194,34 @@ def test_a_rejected_encoder_sample_makes_the_next_tick_unavailable_then_only_tha
     assert calls == ["step", "anomaly", "step", "step"]
     assert task.output.hypothesis is Hypothesis.UNAVAILABLE  # the bank's answer to it
     assert not task.failed
+
+
+def test_the_compensated_geometry_is_that_of_the_configured_chair() -> None:
+    """On a chair that is not the default 0.30/0.30 m one, the geometry handed to the
+    odometry while the bank settles on NOMINAL is the configured chair's: radius 0.25 m,
+    half track 0.28 m (a learnt scale of 1 when the bank sees the configured radius)."""
+    cfg = replace(
+        ControllerConfig(),
+        geometry=GeometryConfig(
+            wheel_radius_m=0.25, half_track_m=0.28, encoder_counts_per_rev=4096
+        ),
+    )
+    task = DiagnosisTask(cfg)
+    nominal = BankOutput(
+        hypothesis=Hypothesis.NOMINAL,
+        probability=0.95,
+        probabilities=(0.95, 0.05),
+        radius_left_m=0.25,
+        radius_right_m=0.25,
+        gyro_bias_radps=0.0,
+        moving=True,
+        settled=True,
+    )
+    task.bank.step = lambda *a, **k: nominal  # type: ignore[method-assign]
+    t_ns = 0
+    for _ in range(50):  # half a second of ticks: the track scale has settled
+        t_ns += 10_000_000
+        task.tick(t_ns, Port(timeout_ns=30_000_000), Port(timeout_ns=30_000_000))
+    g = task.geometry()
+    assert g is not None
+    assert (g.radius_left_m, g.radius_right_m, g.half_track_m) == pytest.approx((0.25, 0.25, 0.28))
