@@ -178,6 +178,21 @@ def test_shutdown_still_sends_the_stop_when_the_kernel_task_fails_to_stop(
     assert (d.signals["RunRequest"], d.signals["StopRequest"]) == (0, 1)
 
 
+def test_a_second_shutdown_after_kernel_timed_sending_only_sends_the_stop_again() -> None:
+    """shutdown() may be called twice (a signal handler and a finally): the kernel task is
+    stopped once, the second call sends one plain stop request and raises nothing."""
+    bus = _FakeBus()
+    node = _node(bus, SupervisorScript(arm_at_s=0.0), kernel_periodic=True)
+    node._tick(0)
+    node.shutdown()
+    first = len(bus.sent)
+    bus.task.stop_error = AttributeError("stopped twice")  # a second stop() would raise
+    node.shutdown()
+    assert len(bus.sent) == first + 1
+    d = WheelchairCodec.from_dbc().decode(bus.sent[-1])
+    assert (d.signals["RunRequest"], d.signals["StopRequest"]) == (0, 1)
+
+
 @pytest.mark.parametrize("error", [can.CanOperationError("bus off"), OSError(105, "ENOBUFS")])
 def test_shutdown_does_not_raise_when_the_bus_refuses_the_stop(error: Exception) -> None:
     bus = _FakeBus(send_error=error)
