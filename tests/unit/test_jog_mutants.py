@@ -425,6 +425,9 @@ def test_lost_feedback_during_the_ramp_brakes_with_zero_setpoints() -> None:
     rig = Rig(drive)
     ticks = rig.run()
     assert kinds(ticks) == ["brake", "enable", "run L", "ramp", "brake"]
+    # The ramp itself needs the feedback: without it the jog brakes at once, within the
+    # same 40 ms as in the run (not at the ramp's end, 0.5 s later).
+    assert runs(ticks)[4][1] <= s(1.89)
     assert all(t.left == 0.0 and t.right == 0.0 for t in ticks if t.brake)
 
 
