@@ -189,6 +189,20 @@ def test_last_cycle_time_reports_long_ticks_up_to_the_dbc_maximum(
     assert node.counters.not_finite == 0 and node._trip is StopReason.NONE
 
 
+# F10: the DBC's 0.05 ms step, to the nearest: 30.07501 ms is 601.5002 steps, 30.07499 ms
+# is 601.4998 (a tick 10 ns either side of the half step).
+@pytest.mark.parametrize(("tick_ns", "reported"), [(30_075_010, 30.10), (30_074_990, 30.05)])
+def test_last_cycle_time_is_rounded_to_the_nearest_dbc_step(
+    rig_factory: RigFactory, tick_ns: int, reported: float
+) -> None:
+    rig = rig_factory()
+    rig.run_for(0.2)
+    node = rig.controller
+    node._control_task.stats.exec_last_ns = tick_ns
+    status = decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+    assert status[0]["LastCycleTime"] == pytest.approx(reported, abs=1e-9)
+
+
 # ---------------------------------------------------------------- the frame tap (--log)
 def test_frames_sent_reach_the_tap_with_their_wall_clock_time(rig_factory: RigFactory) -> None:
     rig = rig_factory()
