@@ -17,7 +17,7 @@ import itertools
 import can
 import pytest
 
-from afc_embedded.runtime.phase_lock import PhaseLock
+from afc_embedded.runtime.phase_lock import PhaseLock, chain_taps
 from afc_embedded.runtime.scheduler import PeriodicTask
 
 FEEDBACK = 0x30
@@ -246,3 +246,24 @@ def test_a_correction_is_at_most_a_quarter_period_both_ways_on_an_odd_period(
     task.fn(deadline)
     shift = deadline - task.next_deadline_ns
     assert abs(shift) <= 3_333_333, (age_frac, shift, lock.last_error_ns)
+
+
+# ------------------------------------------- chain_taps: --sensor-sync with --log (one tap)
+def test_chain_taps_skips_absent_taps_and_calls_the_rest_in_order() -> None:
+    seen: list[tuple[str, can.Message]] = []
+
+    def a(m: can.Message) -> None:
+        seen.append(("a", m))
+
+    def b(m: can.Message) -> None:
+        seen.append(("b", m))
+
+    assert chain_taps() is None
+    assert chain_taps(None, None) is None
+    assert chain_taps(None, a) is a  # one live tap: itself, no wrapper
+    assert chain_taps(b, None) is b
+    both = chain_taps(a, None, b)
+    assert both is not None
+    msg = can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False)
+    both(msg)
+    assert seen == [("a", msg), ("b", msg)]
