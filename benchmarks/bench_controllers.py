@@ -76,7 +76,8 @@ def outer_step_times(
     return wall, cpu
 
 
-def tick_times(name: str, seconds: float) -> list[float]:
+def tick_times(name: str, seconds: float, refs: list[float] | None = None) -> list[float]:
+    """Each control tick's wall time; ``refs`` gets a reference loop every REF_EVERY ticks."""
     loop = ClosedLoop(LoopOptions(controller=ControllerConfig(controller=name), duration_s=seconds))
     node = loop.controller
     tick = node._control_tick
@@ -87,6 +88,8 @@ def tick_times(name: str, seconds: float) -> list[float]:
         t0 = clock()
         tick(now_ns)
         times.append((clock() - t0) * 1e-9)
+        if refs is not None and len(times) % REF_EVERY == 0:
+            refs.append(reference_loop_s())
 
     node._control_task.fn = timed
     try:
@@ -94,6 +97,29 @@ def tick_times(name: str, seconds: float) -> list[float]:
     finally:
         loop.close()
     return times[int(1.0 / 0.01) :]  # skip the arming second
+
+
+REF_LOOP_N = 2_000  # the reference loop: about 80 us on this machine, comparable to a tick
+REF_EVERY = 25  # ticks between two reference loops (run outside the timed tick)
+
+
+def _reference_work(n: int = REF_LOOP_N) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i
+    return total
+
+
+def reference_loop_s() -> float:
+    """One run of a fixed pure-Python loop: this shared machine's speed at the moment.
+
+    The same code's tick varies with it: a slow minute makes both slower by the same
+    factor (thread CPU time varies alike, so it is the host, not preemption). The tick
+    median over the median of these loops, run between the ticks of the same run, tells
+    the code's cost from the machine's speed."""
+    t0 = time.perf_counter_ns()
+    _reference_work()
+    return (time.perf_counter_ns() - t0) * 1e-9
 
 
 def naive_mpc_times(inputs: list[tuple[ReferenceSample, Measured]], n_steps: int) -> list[float]:
@@ -156,7 +182,9 @@ def run(quick: bool) -> dict[str, Any]:
           f"{'control tick median':>20s} {'p99':>10s}   tick budget")  # fmt: skip
     for name in LAWS:
         ts, cpu = outer_step_times(name, inputs)
-        tk = tick_times(name, tick_s)
+        refs: list[float] = []
+        tk = tick_times(name, tick_s, refs)
+        ref = statistics.median(refs)
         med, p99 = statistics.median(ts), _pct(ts, 0.99)
         tmed, tp99 = statistics.median(tk), _pct(tk, 0.99)
         b_med, b_p99 = BUDGETS.get(name, (math.inf, None))
@@ -171,6 +199,11 @@ def run(quick: bool) -> dict[str, Any]:
             f"{'':12s} thread CPU time (no preemption): median "
             f"{statistics.median(cpu) * 1e6:.1f} us, p99 {_pct(cpu, 0.99) * 1e6:.1f} us"
         )
+        print(
+            f"{'':12s} machine speed: reference loop median {ref * 1e6:.1f} us "
+            f"({min(refs) * 1e6:.1f}-{max(refs) * 1e6:.1f}, {len(refs)} between the ticks); "
+            f"tick median / reference = {tmed / ref:.3f}"
+        )
         out["controllers"][name] = {
             "outer_step_median_s": med,
             "outer_step_p99_s": p99,
@@ -180,6 +213,8 @@ def run(quick: bool) -> dict[str, Any]:
             "tick_median_s": tmed,
             "tick_p99_s": tp99,
             "ticks": len(tk),
+            "reference_loop_median_s": ref,
+            "tick_median_over_reference": tmed / ref,
             "tick_budget_median_s": TICK_BUDGET_S,
             "tick_within_budget": tmed <= TICK_BUDGET_S,
             "budget_median_s": b_med,
