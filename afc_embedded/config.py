@@ -56,6 +56,10 @@ class SafetyConfig:
     e2e_max_delta_counter: int = 2
     # Largest wheel-speed target the controller ever commands (tracking and stop ramp).
     max_wheel_target_radps: float = 2.5
+    # The body speed commanded in tracking never exceeds the route's planned top speed by
+    # more than this share (room for the law's tracking corrections: at most 2.4 % in the
+    # built-in scenarios). Joining the path from away from it is therefore no faster.
+    plan_speed_margin: float = 0.05
     # Stop ramp time bound: v0 / safe_stop_decel_mps2 + this margin, then BRAKE regardless.
     stop_ramp_margin_s: float = 0.3
     # Re-arming away from the start: the reference clock's rate ramps 0 -> 1 so that the
@@ -125,6 +129,7 @@ class ControllerConfig:
         _positive(where, "safety.safe_stop_decel_mps2", s.safe_stop_decel_mps2, hi=10.0)
         _positive(where, "safety.end_hold_s", s.end_hold_s, lo=0.0, hi=60.0)
         _positive(where, "safety.max_wheel_target_radps", s.max_wheel_target_radps, hi=100.0)
+        _positive(where, "safety.plan_speed_margin", s.plan_speed_margin, lo=0.0, hi=1.0)
         _positive(where, "safety.stop_ramp_margin_s", s.stop_ramp_margin_s, hi=5.0)
         _positive(where, "safety.resume_accel_mps2", s.resume_accel_mps2, hi=5.0)
         _positive(where, "safety.max_wheel_accel_radps2", s.max_wheel_accel_radps2, hi=1e4)

@@ -77,6 +77,7 @@ class TrackingCascade:
         n_outer: int,
         limits: LimitsParams | None = None,
         max_wheel_target_radps: float = math.inf,
+        plan_speed_margin: float = math.inf,
     ) -> None:
         self.outer = outer
         self.inner = inner
@@ -88,6 +89,8 @@ class TrackingCascade:
         self.limits = limits if limits is not None else LimitsParams()
         # Speed supervision: no wheel target above the configured maximum, ever.
         self.max_target = max_wheel_target_radps
+        # ... and no body speed above the route's planned top speed x (1 + margin).
+        self.plan_factor = 1.0 + plan_speed_margin
 
     def initial_state(self) -> CascadeState:
         return CascadeState(
@@ -128,6 +131,10 @@ class TrackingCascade:
         fallback = False
         if s.ticks % self.n_outer == 0:
             outer_state, request, ostatus = self.outer.step(s.outer, ref, meas, self.outer_dt)
+            cap = self.plan_factor * ref.v_plan_max_mps
+            if request.v_mps > cap or request.v_mps < -cap:  # NaN passes: the limiter zeroes it
+                request = BodyCommand(math.copysign(cap, request.v_mps), request.omega_radps)
+                ostatus = replace(ostatus, clamped=ostatus.clamped + 1)
             limiter, body, lclamped = limit_body(
                 s.limiter, request, self.limits, self.outer_dt, self.r, self.b
             )

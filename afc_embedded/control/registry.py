@@ -208,6 +208,7 @@ def build_law(cfg: ControllerConfig, name: str | None = None) -> TrackingCascade
         n_outer,
         limits,
         cfg.safety.max_wheel_target_radps,
+        cfg.safety.plan_speed_margin,
     )
 
 

@@ -38,6 +38,9 @@ class ReferenceSample(NamedTuple):
     alpha_radps2: float = 0.0
     kappa_1pm: float = 0.0
     dkappa_dt_1pms: float = 0.0
+    # The planned top speed |v| of the whole route this sample comes from (inf: none known).
+    # The cascade caps the body speed it commands by it (docs/safety.md, section 3).
+    v_plan_max_mps: float = math.inf
 
     @property
     def pose(self) -> Pose:

@@ -330,6 +330,7 @@ class Trajectory:
             cols[r, 8] = 0.0
         self._t = t
         self._cols = cols
+        self._v_plan_max = float(np.abs(cols[:, 3]).max())  # carried by every sample
         self._flat = array("d", cols.ravel().tolist())
         self._inv_dt = (n_rows - 1) / total
         self._last = n_rows - 2
@@ -394,13 +395,18 @@ class Trajectory:
                     d[b + 6] + w * (d[n + 6] - d[b + 6]),
                     d[b + 7] + w * (d[n + 7] - d[b + 7]),
                     d[b + 8] + w * (d[n + 8] - d[b + 8]),
+                    self._v_plan_max,
                 )
             e = self.end_pose
-            return ReferenceSample(t_s, e.x_m, e.y_m, e.phi_rad, 0.0, 0.0)
+            return ReferenceSample(
+                t_s, e.x_m, e.y_m, e.phi_rad, 0.0, 0.0, v_plan_max_mps=self._v_plan_max
+            )
         if math.isnan(t_s):
             raise ValueError("Trajectory.sample: t_s is NaN")
         s0 = self.start_pose
-        return ReferenceSample(t_s, s0.x_m, s0.y_m, s0.phi_rad, 0.0, 0.0)
+        return ReferenceSample(
+            t_s, s0.x_m, s0.y_m, s0.phi_rad, 0.0, 0.0, v_plan_max_mps=self._v_plan_max
+        )
 
     def as_arrays(self) -> TrajectoryArrays:
         """Copies of the whole table (t and the nine quantities), for plotting and analysis."""

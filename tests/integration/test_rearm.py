@@ -60,22 +60,81 @@ def test_rearm_mid_route_resumes_ahead_within_the_planned_speed(
     assert math.hypot(ref.x_m - s.x_m, ref.y_m - s.y_m) < 0.1
 
 
-def test_armed_away_from_the_path_speed_stays_bounded(rig_factory: RigFactory) -> None:
-    """Put down 0.3 m beside the start, facing along it: the reference resumes at the
-    nearest point ahead and the chair joins it without exceeding the planned speed."""
-    rig = rig_factory(record=False)
-    traj = rig.provider.default
-    s0 = traj.start_pose
-    off = (0.3 * -math.sin(s0.phi_rad), 0.3 * math.cos(s0.phi_rad))
-    st = rig.plant.state
-    rig.plant.state = type(st)(st.t_s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, s0.x_m + off[0],
-                               s0.y_m + off[1], s0.phi_rad)  # fmt: skip
+PLAN_MARGIN = 1.05  # docs/safety.md A5: commanded speed <= the planned top speed x 1.05
+TRUE_MARGIN = 1.2  # A1, A2: the true speed under 1.2 x the planned top speed
+
+
+def _put_down(rig: Rig, along_m: float, aside_m: float) -> None:
+    """The chair at rest at the start, moved ``along_m`` along its heading and ``aside_m``
+    to its left, facing the route's way (the plant and the odometry agree)."""
     from afc_embedded.control.types import Pose
     from afc_embedded.estimation.odometry import OdometryState
 
-    rig.controller.odometry = OdometryState(Pose(s0.x_m + off[0], s0.y_m + off[1], s0.phi_rad))
-    peak = [0.0]
+    s0 = rig.provider.default.start_pose
+    c, sn = math.cos(s0.phi_rad), math.sin(s0.phi_rad)
+    x = s0.x_m + along_m * c - aside_m * sn
+    y = s0.y_m + along_m * sn + aside_m * c
+    st = rig.plant.state
+    rig.plant.state = type(st)(st.t_s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x, y, s0.phi_rad)
+    rig.controller.odometry = OdometryState(Pose(x, y, s0.phi_rad))
+
+
+@pytest.mark.parametrize(
+    ("along_m", "aside_m"), [(0.0, 0.3), (0.0, 0.5), (0.0, 1.0), (0.0, -0.7), (-0.5, 0.5)]
+)
+def test_armed_away_from_the_path_joins_it_within_the_planned_speed(
+    rig_factory: RigFactory, along_m: float, aside_m: float
+) -> None:
+    """A2, A5: put down beside or behind the start, facing along the route: the reference
+    resumes at the nearest point ahead, the commanded body speed stays within 1.05 x the
+    planned top speed and the chair's true speed under 1.2 x, and the chair joins the path."""
+    rig = rig_factory(record=False)
+    v_plan = rig.provider.default.v_max_mps
+    _put_down(rig, along_m, aside_m)
+    true_peak, cmd_peak = [0.0], [0.0]
+
+    def watch(_t: int) -> None:
+        true_peak[0] = max(true_peak[0], _true_speed(rig))
+        cmd_peak[0] = max(cmd_peak[0], abs(rig.controller.cascade_state.body.v_mps))
+
     rig.arm()
-    rig.run_for(10.0, on_tick=lambda _t: peak.__setitem__(0, max(peak[0], _true_speed(rig))))
+    rig.run_for(15.0, on_tick=watch)
     assert rig.state() is NodeState.RUNNING
-    assert peak[0] <= 1.2 * traj.v_max_mps, peak[0]
+    assert cmd_peak[0] <= PLAN_MARGIN * v_plan + 1e-9, (cmd_peak[0], v_plan)
+    assert true_peak[0] <= TRUE_MARGIN * v_plan, (true_peak[0], v_plan)
+    ref = rig.controller.last_reference
+    assert ref is not None
+    s = rig.plant.state
+    assert math.hypot(ref.x_m - s.x_m, ref.y_m - s.y_m) < 0.1  # on the path by now
+
+
+def test_rearmed_after_being_pushed_off_the_path_joins_within_the_planned_speed(
+    rig_factory: RigFactory,
+) -> None:
+    """Stopped 24 s into the circuit, pushed 0.6 m to the side, re-armed."""
+    rig = rig_factory(record=False)
+    v_plan = rig.provider.default.v_max_mps
+    rig.arm()
+    rig.run_for(24.0)
+    rig.supervisor.run = False
+    rig.run_for(1.5)
+    assert rig.state() is NodeState.DISARMED
+    st = rig.plant.state
+    x = st.x_m - 0.6 * math.sin(st.phi_rad)
+    y = st.y_m + 0.6 * math.cos(st.phi_rad)
+    rig.plant.state = type(st)(st.t_s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x, y, st.phi_rad)
+    from afc_embedded.control.types import Pose
+    from afc_embedded.estimation.odometry import OdometryState
+
+    rig.controller.odometry = OdometryState(Pose(x, y, st.phi_rad))
+    true_peak, cmd_peak = [0.0], [0.0]
+
+    def watch(_t: int) -> None:
+        true_peak[0] = max(true_peak[0], _true_speed(rig))
+        cmd_peak[0] = max(cmd_peak[0], abs(rig.controller.cascade_state.body.v_mps))
+
+    rig.supervisor.run = True
+    rig.run_for(12.0, on_tick=watch)
+    assert rig.state() is NodeState.RUNNING
+    assert cmd_peak[0] <= PLAN_MARGIN * v_plan + 1e-9, (cmd_peak[0], v_plan)
+    assert true_peak[0] <= TRUE_MARGIN * v_plan, (true_peak[0], v_plan)
