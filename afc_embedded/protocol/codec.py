@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import enum
+import functools
 import importlib.resources
 import math
 import operator
@@ -389,6 +390,24 @@ def _load(source: str, text: str) -> Database:
     return db
 
 
+@functools.cache
+def _contract() -> dict[str, frozenset[str]]:
+    """The packaged DBC's messages and their signals: what the nodes read and write."""
+    source, text = _default_dbc_text()
+    return {m.name: frozenset(s.name for s in m.signals) for m in _load(source, text).messages}
+
+
+def _missing_signals(db: Database) -> list[str]:
+    """``Message.Signal`` of the packaged contract that ``db`` lacks (messages it has)."""
+    have = {m.name: {s.name for s in m.signals} for m in db.messages}
+    return [
+        f"{name}.{sig}"
+        for name, signals in sorted(_contract().items())
+        if name in have
+        for sig in sorted(signals - have[name])
+    ]
+
+
 class WheelchairCodec:
     """Encode and decode every frame of the wheelchair bus, with E2E protection.
 
@@ -438,6 +457,11 @@ class WheelchairCodec:
         missing = sorted(EXPECTED_MESSAGES - self._by_name.keys())
         if missing:
             raise DbcError(source, f"missing messages: {', '.join(missing)}")
+        # Another DBC may move ids, scale or time frames, but not drop a signal the nodes
+        # use: a missing DriverState or StopRequest would read as 0 (driver OK, no stop).
+        lost = _missing_signals(database)
+        if lost:
+            raise DbcError(source, f"missing signals: {', '.join(lost)}")
         unprotected = sorted(n for n in PROTECTED_MESSAGES if not self._by_name[n].protected)
         if unprotected:
             raise DbcError(source, f"no E2EDataIDList on: {', '.join(unprotected)}")

@@ -149,10 +149,12 @@ class SupervisorNode:
             # counter did not follow: a lone frame would be REPEATED or out of sequence at
             # the receiver in 14 of 16 places. Three consecutive counters get it through
             # wherever the kernel stopped (the first may only re-sync the receiver; one more
-            # covers a receiver that needs a sync frame).
-            msgs = [self.codec.encode("DriveCommand", stop, counter=k) for k in range(3)]
+            # covers a receiver that needs a sync frame). They take the codec's own sequence,
+            # so a second shutdown's frame follows them.
+            n = 3
         else:
-            msgs = [self.codec.encode("DriveCommand", stop)]
+            n = 1
+        msgs = [self.codec.encode("DriveCommand", stop) for _ in range(n)]
         for msg in msgs:
             with contextlib.suppress(can.CanError, OSError):
                 self.bus.send(msg)

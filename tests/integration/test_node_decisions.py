@@ -158,6 +158,28 @@ def test_no_arming_while_the_driver_reports_fault_and_the_request_is_spent(
     assert rig.state() is NodeState.RUNNING
 
 
+def test_a_controller_restarted_while_the_driver_reports_fault_logs_it_once(
+    rig_factory: RigFactory, caplog: pytest.LogCaptureFixture
+) -> None:
+    """D3 from the first tick: the new process's receive queue already holds PlantStatus
+    frames saying FAULT when its loop starts (found by review)."""
+    rig = rig_factory()
+    rig.run_for(0.3)
+    rig.plant._overcurrent = True  # the driver's latched overcurrent: DriverState FAULT
+    rig.executor.schedulers.remove(rig.controller.scheduler)  # the controller process dies
+    rig.run_for(0.3)
+    # The new process opens its bus, then loads for 150 ms before its loop starts.
+    proxy, node = rig.new_controller()
+    rig.run_for(0.15)
+    rig.ctrl_proxy, rig.controller = proxy, node
+    with caplog.at_level(logging.WARNING, logger="afc.controller"):
+        rig.executor.schedulers.insert(2, node.scheduler)
+        rig.run_for(1.0)
+    assert rig.state() is not NodeState.RUNNING
+    lines = [r.getMessage() for r in caplog.records if "reports FAULT" in r.getMessage()]
+    assert lines == ["the motor driver reports FAULT: not arming until it clears"]  # D3
+
+
 def test_a_driver_fault_keeps_the_latched_stop(rig_factory: RigFactory) -> None:
     rig = _armed(rig_factory)
     rig.supervisor.stop = True

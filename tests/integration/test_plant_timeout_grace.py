@@ -47,3 +47,17 @@ def test_a_timeout_reported_within_0_3_s_of_arming_stops_at_the_first_tick_after
     rig.run_for(0.010)
     lc = rig.controller.lifecycle
     assert (lc.state, lc.reason) == (NodeState.FAULT, StopReason.PLANT_FAULT)
+
+
+def test_the_grace_ends_1_ns_after_0_3_s_as_on_a_real_time_tick(rig_factory: RigFactory) -> None:
+    """In real time a tick runs at whatever nanosecond the clock reads, not on the 10 ms grid:
+    a tick 0.3 s + 1 ns after arming is "more than 0.3 s after arming" (found by review)."""
+    rig = rig_factory()
+    rig.arm()
+    node = rig.controller
+    arm = node._arm_ns
+    status = {"E2E_CRC": 0, "E2E_Counter": 0, "DriverState": COMMAND_TIMEOUT_STOP,
+              "ActiveFaults": 0, "CommandErrors": 0}  # fmt: skip
+    node.plant_status.put(status, arm + 250 * MS)  # reported after arming
+    assert not node._plant_refuses(arm + 300 * MS)
+    assert node._plant_refuses(arm + 300 * MS + 1)

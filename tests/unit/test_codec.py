@@ -649,6 +649,18 @@ def _broken(tmp_path: Path, text: str) -> str:
     return message
 
 
+@pytest.mark.parametrize(("signal", "message"), [("DriverState", "PlantStatus"),
+                                                  ("StopRequest", "DriveCommand")])  # fmt: skip
+def test_a_dbc_without_a_signal_the_nodes_read_is_refused(
+    tmp_path: Path, signal: str, message: str
+) -> None:
+    """Read through ``.get(name, 0)``, a missing DriverState would say "driver OK" and a
+    missing StopRequest "no stop" for ever (found by review): such a file is refused."""
+    text = "\n".join(line for line in DBC_TEXT.splitlines() if signal not in line)
+    WheelchairCodec.from_dbc()  # the packaged file is the contract
+    assert f"missing signals: {message}.{signal}" in _broken(tmp_path, text)
+
+
 def test_dbc_errors_name_the_file_and_problem(tmp_path: Path) -> None:
     missing = tmp_path / "absent.dbc"
     with pytest.raises(DbcError, match=r"absent\.dbc: file not found"):

@@ -193,6 +193,25 @@ def test_a_second_shutdown_after_kernel_timed_sending_only_sends_the_stop_again(
     assert (d.signals["RunRequest"], d.signals["StopRequest"]) == (0, 1)
 
 
+@pytest.mark.parametrize("last", [0, 4, 15])
+def test_a_second_shutdown_s_stop_frame_follows_the_first_s_in_sequence(last: int) -> None:
+    """The receiver saw the kernel's cycle up to counter ``last``, then both shutdowns'
+    frames: the second call's frame is in sequence too (it was out of sequence, counter 0
+    after 0, 1, 2: found by review)."""
+    bus = _FakeBus()
+    node = _node(bus, SupervisorScript(arm_at_s=0.0), kernel_periodic=True)
+    node._tick(0)
+    cycle = bus.periodic[0][0]
+    rx = WheelchairCodec.from_dbc()
+    for k in range(16 + last + 1):
+        rx.decode(cycle[k % 16])
+    node.shutdown()
+    node.shutdown()
+    assert len(bus.sent) == 4
+    classes = [rx.decode(m).frame_class for m in bus.sent]
+    assert classes[-1] in (FrameClass.OK, FrameClass.OK_SOME_LOST), classes
+
+
 @pytest.mark.parametrize("error", [can.CanOperationError("bus off"), OSError(105, "ENOBUFS")])
 def test_shutdown_does_not_raise_when_the_bus_refuses_the_stop(error: Exception) -> None:
     bus = _FakeBus(send_error=error)
