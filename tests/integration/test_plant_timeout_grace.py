@@ -56,7 +56,7 @@ def test_the_grace_ends_1_ns_after_0_3_s_as_on_a_real_time_tick(rig_factory: Rig
     rig.arm()
     node = rig.controller
     arm = node._arm_ns
-    status = {"E2E_CRC": 0, "E2E_Counter": 0, "DriverState": COMMAND_TIMEOUT_STOP,
+    status: dict[str, float] = {"E2E_CRC": 0, "E2E_Counter": 0, "DriverState": COMMAND_TIMEOUT_STOP,
               "ActiveFaults": 0, "CommandErrors": 0}  # fmt: skip
     node.plant_status.put(status, arm + 250 * MS)  # reported after arming
     assert not node._plant_refuses(arm + 300 * MS)
