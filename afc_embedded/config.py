@@ -129,7 +129,11 @@ class ControllerConfig:
         _positive(where, "safety.safe_stop_decel_mps2", s.safe_stop_decel_mps2, hi=10.0)
         _positive(where, "safety.end_hold_s", s.end_hold_s, lo=0.0, hi=60.0)
         _positive(where, "safety.max_wheel_target_radps", s.max_wheel_target_radps, hi=100.0)
-        _positive(where, "safety.plan_speed_margin", s.plan_speed_margin, lo=0.0, hi=1.0)
+        m = s.plan_speed_margin  # 0 allowed: the command capped at the plan itself
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= 1.0:
+            raise ConfigError(
+                f"{where}: safety.plan_speed_margin: expected a number from 0 to 1, got {m!r}"
+            )
         _positive(where, "safety.stop_ramp_margin_s", s.stop_ramp_margin_s, hi=5.0)
         _positive(where, "safety.resume_accel_mps2", s.resume_accel_mps2, hi=5.0)
         _positive(where, "safety.max_wheel_accel_radps2", s.max_wheel_accel_radps2, hi=1e4)

@@ -130,3 +130,15 @@ def test_every_sample_of_a_route_carries_its_planned_top_speed() -> None:
     traj = TrajectoryProvider(ControllerConfig()).default
     for t in (-1.0, 0.0, 10.0, traj.duration_s, traj.duration_s + 5.0):
         assert traj.sample(t).v_plan_max_mps == traj.v_max_mps
+
+
+@pytest.mark.parametrize("bad", [-0.01, 1.5, math.nan, math.inf, True, "0.05"])
+def test_a_bad_margin_is_refused_naming_the_key(bad: object) -> None:
+    from afc_embedded.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"safety\.plan_speed_margin: expected a number"):
+        ControllerConfig(safety=SafetyConfig(plan_speed_margin=bad)).validate("chair.toml")  # type: ignore[arg-type]
+
+
+def test_a_margin_of_zero_is_accepted() -> None:
+    ControllerConfig(safety=SafetyConfig(plan_speed_margin=0.0)).validate("chair.toml")
