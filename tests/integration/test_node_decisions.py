@@ -197,17 +197,23 @@ def test_a_driver_fault_keeps_the_latched_stop(rig_factory: RigFactory) -> None:
 
 
 # --------------------------------------------- LastCycleTime saturates at the DBC maximum
+def _status_for_a_tick_of(rig: Rig, tick_ns: int) -> list[dict[str, Any]]:
+    """The ControllerStatus frames sent for a last tick that took ``tick_ns``."""
+    rig.run_for(0.2)
+    node = rig.controller
+    node._control_task.stats.exec_last_ns = tick_ns
+    return decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+
+
 @pytest.mark.parametrize(("tick_ms", "reported"), [(30.0, 30.0), (300.0, CYCLE_TIME_MAX_MS)])
 def test_last_cycle_time_reports_long_ticks_up_to_the_dbc_maximum(
     rig_factory: RigFactory, tick_ms: float, reported: float
 ) -> None:
     rig = rig_factory()
-    rig.run_for(0.2)
-    node = rig.controller
-    node._control_task.stats.exec_last_ns = int(tick_ms * 1e6)
-    status = decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+    status = _status_for_a_tick_of(rig, int(tick_ms * 1e6))
     assert len(status) == 1
     assert status[0]["LastCycleTime"] == pytest.approx(reported, abs=0.05)
+    node = rig.controller
     assert node.counters.not_finite == 0 and node._trip is StopReason.NONE
 
 
@@ -217,11 +223,7 @@ def test_last_cycle_time_reports_long_ticks_up_to_the_dbc_maximum(
 def test_last_cycle_time_is_rounded_to_the_nearest_dbc_step(
     rig_factory: RigFactory, tick_ns: int, reported: float
 ) -> None:
-    rig = rig_factory()
-    rig.run_for(0.2)
-    node = rig.controller
-    node._control_task.stats.exec_last_ns = tick_ns
-    status = decoded_sends(rig, lambda: node._send_status(rig.now_ns), "ControllerStatus")
+    status = _status_for_a_tick_of(rig_factory(), tick_ns)
     assert status[0]["LastCycleTime"] == pytest.approx(reported, abs=1e-9)
 
 

@@ -6,45 +6,16 @@ drove the plant in this mode."""
 
 from __future__ import annotations
 
-import itertools
-import os
 from collections.abc import Iterator
 
-import can
 import pytest
 
-from afc_embedded.protocol.codec import WheelchairCodec
-from sim_plant.model import ChairParams
-from sim_plant.node import PlantNode
-from sim_plant.scenario import load_scenario
+from .test_plant_drain_values import _Rig
 
 MS = 1_000_000
 BRAKE, WHEEL_VELOCITY = 0, 2  # MotorCommand Mode values (docs/protocol.md)
 FEED_FORWARD_V_PER_RADPS = 3.84
 GAIN_V_PER_RADPS = 4.0
-_n = itertools.count()
-
-
-class _Rig:
-    def __init__(self) -> None:
-        ch = f"plant-velocity-{os.getpid()}-{next(_n)}"
-        self.bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-        self.peer = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-        p = ChairParams()
-        codec = WheelchairCodec.from_dbc()
-        self.node = PlantNode(self.bus, codec, p, load_scenario("fault-free").fault_set(p))
-        self.tx = WheelchairCodec.from_dbc()
-
-    def command(self, mode: int, left: float, right: float) -> None:
-        self.peer.send(
-            self.tx.encode(
-                "MotorCommand", {"Mode": mode, "LeftSetpoint": left, "RightSetpoint": right}
-            )
-        )
-
-    def close(self) -> None:
-        self.bus.shutdown()
-        self.peer.shutdown()
 
 
 @pytest.fixture

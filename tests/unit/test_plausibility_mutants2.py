@@ -4,26 +4,9 @@ the previous sample equally well, the measured one is kept."""
 
 from __future__ import annotations
 
-from afc_embedded.runtime.plausibility import (
-    PlausibilityParams,
-    PlausibilityState,
-    Verdict,
-    check_sample,
-)
+from afc_embedded.runtime.plausibility import PlausibilityState, Verdict, check_sample
 
-P = PlausibilityParams(
-    wheel_radius_m=0.30,
-    half_track_m=0.30,
-    max_wheel_speed_radps=8.0,
-    max_wheel_accel_radps2=60.0,
-    yaw_rate_tolerance_radps=0.25,
-    yaw_rate_persist_s=0.10,
-    effort_volts=12.0,
-    stall_speed_radps=0.2,
-    effort_persist_s=0.20,
-    effort_speed_radps=0.5,
-    speed_command=False,
-)
+from .test_plausibility import P
 
 
 def test_a_yaw_difference_of_exactly_the_tolerance_never_trips() -> None:
