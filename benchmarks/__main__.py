@@ -22,6 +22,7 @@ SECTIONS: list[str] = [
     "benchmarks.bench_controllers",
     "benchmarks.bench_diagnosis",
     "benchmarks.bench_realtime",
+    "benchmarks.bench_tick_work",
 ]
 
 

@@ -128,13 +128,18 @@ class FastVirtualBus(VirtualBus):
         own = self.queue
         # _accepted, inline: error frames always pass, extended ids never pass a filter
         err, ext, fid = msg.is_error_frame, msg.is_extended_id, msg.arbitration_id
-        for bus_queue in self.channel:
+        queues: list[Any] = self.channel  # python-can's queues and ours (_RxQueue)
+        for bus_queue in queues:
             if bus_queue is own and not self.receive_own_messages:
                 continue
-            accept = getattr(bus_queue, "accept", None)
+            fast = type(bus_queue) is _RxQueue
+            accept = bus_queue.accept if fast else None
             if accept is not None and not err and (ext or fid not in accept):
                 continue  # that bus's kernel filter would drop it
             m = receiver_copy(msg, timestamp, self.channel_id, bus_queue is not own)
+            if fast:
+                bus_queue.put(m)  # a SimpleQueue never blocks nor fills up
+                continue
             try:
                 bus_queue.put(m, block=True, timeout=timeout)
             except queue.Full:

@@ -134,12 +134,12 @@ class TrackingCascade:
             cap = self.plan_factor * ref.v_plan_max_mps
             if request.v_mps > cap or request.v_mps < -cap:  # NaN passes: the limiter zeroes it
                 request = BodyCommand(math.copysign(cap, request.v_mps), request.omega_radps)
-                ostatus = replace(ostatus, clamped=ostatus.clamped + 1)
+                ostatus = ostatus._replace(clamped=ostatus.clamped + 1)
             limiter, body, lclamped = limit_body(
                 s.limiter, request, self.limits, self.outer_dt, self.r, self.b
             )
             if lclamped:
-                ostatus = replace(ostatus, clamped=ostatus.clamped + lclamped)
+                ostatus = ostatus._replace(clamped=ostatus.clamped + lclamped)
             targets = _clamp(
                 wheel_setpoints(body, self.r, self.b)
                 if geometry is None
@@ -178,7 +178,10 @@ class TrackingCascade:
 
 
 def _clamp(t: WheelSpeeds, lim: float) -> WheelSpeeds:
-    return WheelSpeeds(max(-lim, min(lim, t.left_radps)), max(-lim, min(lim, t.right_radps)))
+    # max(-lim, min(lim, x)) without the builtin calls, NaN included (it becomes +lim).
+    left = t.left_radps if t.left_radps < lim else lim
+    right = t.right_radps if t.right_radps < lim else lim
+    return WheelSpeeds(left if left > -lim else -lim, right if right > -lim else -lim)
 
 
 def override(cls: type[Any], values: dict[str, Any], section: str) -> Any:

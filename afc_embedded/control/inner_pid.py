@@ -127,18 +127,19 @@ class SingularPerturbationPid:
             return PidState(), 0.0, LawStatus(clamped=0, finite=False, regime="invalid")
 
         # back-calculation: bleed the integrator by the saturation excess
-        aw = min(dt_s / p.t_track_s, 1.0) * (u - u_raw)
+        gain = dt_s / p.t_track_s
+        aw = (gain if gain < 1.0 else 1.0) * (u - u_raw)  # min(gain, 1): no builtin call
         integral = state.integral_v + dt_s * p.epsilon * p.k3 * e + aw
         if integral > umax:
             integral = umax
         elif integral < -umax:
             integral = -umax
 
-        status = LawStatus(
-            clamped=clamped,
-            finite=True,
-            regime="",
-            values={
+        status = LawStatus(  # positional (clamped, finite, regime, values): no kwargs dict
+            clamped,
+            True,
+            "",
+            {
                 "e": e,
                 "u_p": u_p,
                 "u_i": state.integral_v,

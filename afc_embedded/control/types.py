@@ -2,15 +2,20 @@
 
 SI units throughout: metres, radians, seconds. All types are immutable: a law takes
 them in and hands new ones out, it never mutates its inputs. The ones built every control
-tick (pose, reference sample, measurement, body command, wheel speeds) are named tuples,
-which build in a third of a frozen dataclass's time; the others are frozen dataclasses.
+tick (pose, reference sample, measurement, body command, wheel speeds, law status) are
+named tuples, which build in a third of a frozen dataclass's time; the others are frozen
+dataclasses.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
 from typing import NamedTuple
+
+_NO_VALUES: Mapping[str, float] = MappingProxyType({})
 
 
 class Pose(NamedTuple):
@@ -69,19 +74,20 @@ class WheelSpeeds(NamedTuple):
     right_radps: float
 
 
-@dataclass(frozen=True, slots=True)
-class LawStatus:
+class LawStatus(NamedTuple):
     """What a law reports alongside its command. The node, not the law, decides to stop.
 
     ``clamped`` counts guarded divisions / saturations hit in this step; ``finite`` is
     False if the law produced a non-finite intermediate (the command is then zeroed by the
-    law itself and the node must stop the chair).
+    law itself and the node must stop the chair). A named tuple: three are built every
+    control tick (a frozen dataclass of five fields took three times as long).
     """
 
     clamped: int = 0
     finite: bool = True
     regime: str = ""
-    values: dict[str, float] = field(default_factory=dict)
+    # The law's intermediate values, for logs and plots; read-only (the default is shared).
+    values: Mapping[str, float] = _NO_VALUES
     # True when the law could not compute its own command this step and used its documented
     # fallback (the MPC's solver failed or ran past its budget); counted by the node.
     fallback: bool = False

@@ -136,6 +136,10 @@ _E2E_ERROR_CLASSES: frozenset[FrameClass] = frozenset(
     }
 )
 _FROM_E2E: dict[E2EStatus, FrameClass] = {s: FrameClass[s.name] for s in E2EStatus}
+# The receive path's members as module names: on Python 3.11 ``Enum.MEMBER`` goes through
+# EnumType.__getattr__ (about 70 ns), a module global does not (about 7 ns).
+_E2E_OK, _E2E_OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
+_FRAME_OK, _FRAME_OK_SOME_LOST = FrameClass.OK, FrameClass.OK_SOME_LOST
 _E2E_SIGNALS = frozenset({E2E_CRC_SIGNAL, E2E_COUNTER_SIGNAL})
 
 
@@ -584,12 +588,7 @@ class WheelchairCodec:
                 payload = FramePayload(raw)
                 if msg.sender is not None:
                     msg.sender.protect(payload)
-                return can.Message(
-                    arbitration_id=msg.frame_id,
-                    is_extended_id=False,
-                    dlc=FRAME_LENGTH,
-                    data=payload,
-                )
+                return _frame(msg.frame_id, payload)
         values: dict[str, int | float] = {}
         sig_specs = msg.signals
         for key, value in signals.items():
@@ -645,18 +644,9 @@ class WheelchairCodec:
             if counter is not None and not (isinstance(counter, int) and 0 <= counter <= 15):
                 raise EncodeError(f"{name}: E2E counter must be 0..15, got {counter!r}")
             msg.sender.protect(payload, counter)
-        return can.Message(
-            arbitration_id=msg.frame_id, is_extended_id=False, dlc=FRAME_LENGTH, data=payload
-        )
+        return _frame(msg.frame_id, payload)
 
     # ----------------------------------------------------------------- decode
-    def decode(self, msg: can.Message) -> Decoded:
-        """Classify and decode one received frame. Never raises."""
-        try:
-            return self._decode(msg)
-        except Exception:  # a malformed can.Message object must not stop the loop
-            return self._reject(None, FrameClass.DECODE_ERROR, 0.0)
-
     def _reject(self, spec: _Message | None, frame_class: FrameClass, ts: float) -> Decoded:
         if spec is None:
             self.counters[(UNKNOWN_NAME, frame_class)] += 1
@@ -666,61 +656,69 @@ class WheelchairCodec:
             self._e2e_errors += 1
         return Decoded(spec.name, frame_class, False, {}, ts)
 
-    def _decode(self, frame: can.Message) -> Decoded:
-        ts = frame.timestamp
-        if frame.is_error_frame:
-            return self._reject(None, FrameClass.ERROR_FRAME, ts)
-        spec = None if frame.is_extended_id else self._by_id.get(frame.arbitration_id)
-        if spec is None:
-            return self._reject(None, FrameClass.UNKNOWN_ID, ts)
-        if frame.is_remote_frame:
-            return self._reject(spec, FrameClass.REMOTE_FRAME, ts)
-        data = frame.data
-        if data is None or len(data) != FRAME_LENGTH:
-            return self._reject(spec, FrameClass.WRONG_LENGTH, ts)
-        counter: int | None = None
-        receiver = spec.receiver
-        if receiver is not None:
-            status = receiver.check(data)
-            if status is not E2EStatus.OK and status is not E2EStatus.OK_SOME_LOST:
-                return self._reject(spec, _FROM_E2E[status], ts)
-            frame_class = _FROM_E2E[status]
-            counter = data[1] & 0x0F
-        else:
-            frame_class = FrameClass.OK
-        fast = spec.fast_decode
+    def decode(self, msg: can.Message) -> Decoded:
+        """Classify and decode one received msg. Never raises."""
+        # One function, not a wrapper around a second one: it runs for every msg.
         try:
-            if fast is not None:
-                # One pass: unpack, scale, then the same checks as below (set_limits).
-                checked = fast(data)
-                if checked is None:
-                    return self._reject(spec, FrameClass.DECODE_ERROR, ts)
-                self.counters[(spec.name, frame_class)] += 1
-                return Decoded(spec.name, frame_class, True, checked, ts, counter)
-            # decode_simple: no container branch; data is a bytearray, which cantools reads.
-            raw = spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
-        except Exception:
-            return self._reject(spec, FrameClass.DECODE_ERROR, ts)
-
-        # cantools returns a fresh dict: its values are replaced in place (no second dict).
-        signals = cast(dict[str, SignalValue], raw)
-        sig_specs = spec.signals
-        isfinite = math.isfinite
-        for key, value in raw.items():
-            sig = sig_specs[key]
-            if sig.is_integer:
-                number: SignalValue = int(value)  # type: ignore[arg-type]
-                if sig.choices is not None and number not in sig.choices:
-                    return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+            ts = msg.timestamp
+            if msg.is_error_frame:
+                return self._reject(None, FrameClass.ERROR_FRAME, ts)
+            spec = None if msg.is_extended_id else self._by_id.get(msg.arbitration_id)
+            if spec is None:
+                return self._reject(None, FrameClass.UNKNOWN_ID, ts)
+            if msg.is_remote_frame:
+                return self._reject(spec, FrameClass.REMOTE_FRAME, ts)
+            data = msg.data
+            if data is None or len(data) != FRAME_LENGTH:
+                return self._reject(spec, FrameClass.WRONG_LENGTH, ts)
+            counter: int | None = None
+            receiver = spec.receiver
+            if receiver is not None:
+                status = receiver.check(data)
+                if status is _E2E_OK:
+                    frame_class = _FRAME_OK
+                elif status is _E2E_OK_SOME_LOST:
+                    frame_class = _FRAME_OK_SOME_LOST
+                else:
+                    return self._reject(spec, _FROM_E2E[status], ts)
+                counter = data[1] & 0x0F
             else:
-                number = float(value)  # type: ignore[arg-type]
-                if not isfinite(number):
-                    return self._reject(spec, FrameClass.NOT_FINITE, ts)
-            if not sig.decode_lo <= number <= sig.decode_hi:
+                frame_class = _FRAME_OK
+            fast = spec.fast_decode
+            try:
+                if fast is not None:
+                    # One pass: unpack, scale, then the same checks as below (set_limits).
+                    checked = fast(data)
+                    if checked is None:
+                        return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+                    self.counters[(spec.name, frame_class)] += 1
+                    return Decoded(spec.name, frame_class, True, checked, ts, counter)
+                # decode_simple: no container branch; data is a bytearray, which cantools reads.
+                raw = spec.dbc.decode_simple(cast(bytes, data), decode_choices=False, scaling=True)
+            except Exception:
                 return self._reject(spec, FrameClass.DECODE_ERROR, ts)
-            signals[key] = number
-        self.counters[(spec.name, frame_class)] += 1
-        return Decoded(spec.name, frame_class, True, signals, ts, counter)
+
+            # cantools returns a fresh dict: its values are replaced in place (no second dict).
+            signals = cast(dict[str, SignalValue], raw)
+            sig_specs = spec.signals
+            isfinite = math.isfinite
+            for key, value in raw.items():
+                sig = sig_specs[key]
+                if sig.is_integer:
+                    number: SignalValue = int(value)  # type: ignore[arg-type]
+                    if sig.choices is not None and number not in sig.choices:
+                        return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+                else:
+                    number = float(value)  # type: ignore[arg-type]
+                    if not isfinite(number):
+                        return self._reject(spec, FrameClass.NOT_FINITE, ts)
+                if not sig.decode_lo <= number <= sig.decode_hi:
+                    return self._reject(spec, FrameClass.DECODE_ERROR, ts)
+                signals[key] = number
+            self.counters[(spec.name, frame_class)] += 1
+            return Decoded(spec.name, frame_class, True, signals, ts, counter)
+        except Exception:  # a malformed can.Message object must not stop the loop
+            return self._reject(None, FrameClass.DECODE_ERROR, 0.0)
 
     # ----------------------------------------------------------------- E2E state
     def check_no_data(self, name: str) -> FrameClass:
@@ -809,6 +807,30 @@ def _physical(message: str, sig: _Signal, value: object) -> int | float:
             f"{message}.{sig.name} = {number} out of range [{sig.minimum:g}, {sig.maximum:g}]"
         )
     return number
+
+
+_new_message = can.Message.__new__
+
+
+def _frame(frame_id: int, payload: FramePayload) -> can.Message:
+    """``can.Message(arbitration_id=frame_id, is_extended_id=False, dlc=8, data=payload)``
+    with every slot set directly, as its ``__init__`` sets them (check=False): calling a
+    class with keyword arguments builds a dict and goes through two generic calls, which
+    cost more than the encoding. ``tests/unit/test_codec_frame.py`` compares the two."""
+    m = _new_message(can.Message)
+    m.timestamp = 0.0
+    m.arbitration_id = frame_id
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = None
+    m.is_fd = False
+    m.is_rx = True
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    m.data = payload
+    m.dlc = FRAME_LENGTH
+    return m
 
 
 class FramePayload(bytearray):

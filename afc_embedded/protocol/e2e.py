@@ -72,6 +72,9 @@ class E2EStatus(enum.Enum):
 
 #: The statuses whose data may be used.
 ACCEPTED: frozenset[E2EStatus] = frozenset({E2EStatus.OK, E2EStatus.OK_SOME_LOST})
+# As module names for the good-frame path: on Python 3.11 ``E2EStatus.OK`` goes through
+# EnumType.__getattr__ on every read.
+_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
 
 
 def parse_data_id_list(text: str) -> bytes:
@@ -237,11 +240,12 @@ class E2EReceiver:
         if delta == 0:
             return E2EStatus.REPEATED
         if delta <= self._window:
-            self._adopt(counter)
+            self._last = counter  # _adopt, inline: the path of every good frame
+            self._window = self._max_delta
             if self._sync_left:
                 self._sync_left -= 1
                 return E2EStatus.WRONG_SEQUENCE
-            return E2EStatus.OK if delta == 1 else E2EStatus.OK_SOME_LOST
+            return _OK if delta == 1 else _OK_SOME_LOST
         self._adopt(counter)
         self._sync_left = self._sync_frames
         return E2EStatus.WRONG_SEQUENCE

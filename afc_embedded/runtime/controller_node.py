@@ -74,6 +74,9 @@ SENSOR_STREAMS = ("WheelEncoders", "ImuYawRate")
 BRAKE_AT_ONCE = frozenset(
     {StopReason.NOT_FINITE, StopReason.PLAUSIBILITY, StopReason.ENCODER_IMPLAUSIBLE}
 )
+# Members read every tick, as module names: on Python 3.11 ``NodeState.RUNNING`` goes
+# through EnumType.__getattr__ on every read (about 70 ns; a module global about 7 ns).
+_RUNNING, _NO_TRIP, _VERDICT_OK = NodeState.RUNNING, StopReason.NONE, Verdict.OK
 
 
 @dataclass
@@ -229,7 +232,7 @@ class ControllerNode:
         self._check_drive(now_ns)
         prev = self.lifecycle
         self.lifecycle = step_lifecycle(self.lifecycle, self._lifecycle_inputs(now_ns))
-        self._trip = StopReason.NONE
+        self._trip = _NO_TRIP
         if self.lifecycle.state is not prev.state:
             self._on_transition(prev, now_ns)
         mode, volts = self._command(now_ns)
@@ -289,7 +292,7 @@ class ControllerNode:
             self._plaus = PlausibilityState()
         counts, steps = sample.counts, sample.steps
         first = self.odometry.counts is None
-        dt_s = max(steps, 1) * self._enc_cycle_s
+        dt_s = (steps if steps > 1 else 1) * self._enc_cycle_s
         self._rx_enc_span_s += dt_s  # this tick's span, for the diagnosis bank
         self.odometry = update_odometry(
             self._odo_params,
@@ -322,7 +325,7 @@ class ControllerNode:
             self.last_volts,
             alt_dt_s,
         )
-        if verdict is Verdict.OK:
+        if verdict is _VERDICT_OK:
             return
         self.diagnosis.sensor_anomaly()  # the bank names no tyre on a lying encoder
         self.counters.plausibility += 1
@@ -367,7 +370,7 @@ class ControllerNode:
     def _check_drive(self, now_ns: int) -> None:
         # The drive's own health (heartbeat, fault, enable state): a trip for this tick.
         reason = self.drive_if.fault(now_ns, self.lifecycle.state)
-        if reason is not StopReason.NONE:
+        if reason is not _NO_TRIP:
             self._raise_trip(reason)
 
     def _raise_trip(self, reason: StopReason) -> None:
@@ -382,8 +385,9 @@ class ControllerNode:
         gyro_ok = self.gyro.fresh(now_ns) or not self.cfg.drive.gyro
         drive_ok = self.drive.fresh(now_ns)
         trip = self._trip
-        if self.lifecycle.state is NodeState.RUNNING:
-            if trip is not StopReason.NONE:
+        running = self.lifecycle.state is _RUNNING
+        if running:
+            if trip is not _NO_TRIP:
                 pass  # the first trip found in a tick is the one reported
             elif not enc_ok:
                 trip = StopReason.ENCODER_STALE
@@ -401,25 +405,26 @@ class ControllerNode:
         else:
             self._plant_fault_logged = False
         done = False
-        if self.lifecycle.state is NodeState.RUNNING:
+        if running:
             t_ref = self._ref_clock.tau((now_ns - self._arm_ns) / 1e9)
             done = t_ref > self.trajectory.duration_s + self.cfg.safety.end_hold_s
         dv = self.drive.values if drive_ok else {}
         run = bool(dv.get("RunRequest", 0))
-        if self.lifecycle.state is not NodeState.RUNNING:
+        if not running:
             # Arming and releasing use the debounced value; an unconfirmed stream counts as
             # absent. While RUNNING the raw value is used: a release stops at once.
             confirmed = self._drive_confirmed
             drive_ok = drive_ok and confirmed is not None
             run = drive_ok and confirmed is not None and bool(confirmed[0])
+        # Positional, in the fields' order: keyword arguments make the call build a dict.
         return LifecycleInputs(
-            sensors_fresh=enc_ok and gyro_ok,
-            drive_fresh=drive_ok,
-            run_request=run,
-            stop_request=bool(dv.get("StopRequest", 0)),
-            trip=trip,
-            trajectory_done=done,
-            standstill=self._ramp is None,
+            enc_ok and gyro_ok,  # sensors_fresh
+            drive_ok,  # drive_fresh
+            run,  # run_request
+            bool(dv.get("StopRequest", 0)),  # stop_request
+            trip,
+            done,  # trajectory_done
+            self._ramp is None,  # standstill
         )
 
     def _driver_state(self, now_ns: int) -> int | None:
@@ -488,7 +493,7 @@ class ControllerNode:
     # ----------------------------------------------------------------- commands
     def _command(self, now_ns: int) -> tuple[int, tuple[float, float]]:
         state = self.lifecycle.state
-        if state is NodeState.RUNNING:
+        if state is _RUNNING:
             return self._track(now_ns)
         if self._ramp is not None and self.encoders.fresh(now_ns) and not self._stop_braked:
             mode, volts = self._ramp_stop(now_ns)
@@ -573,8 +578,8 @@ class ControllerNode:
         # set-point, so anything non-finite becomes a brake command here.
         if mode == MODE_BRAKE or not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
             mode, volts = MODE_BRAKE, (0.0, 0.0)
-        left = max(-lim, min(lim, volts[0]))
-        right = max(-lim, min(lim, volts[1]))
+        left = _limit(volts[0], lim)
+        right = _limit(volts[1], lim)
         self.last_volts = (left, right)
         if left != 0.0 or right != 0.0:
             self.counters.nonzero_commands += 1
@@ -582,11 +587,12 @@ class ControllerNode:
             DriveCommandTick(self.lifecycle.state, mode == MODE_BRAKE, left, right, now_ns)
         )
         ref = self.last_reference
-        if self.lifecycle.state is NodeState.RUNNING and ref is not None:
+        if self.lifecycle.state is _RUNNING and ref is not None:
+            t_s = ref.t_s
             self._send(
                 "ReferenceState",
                 {
-                    "RefTime": min(ref.t_s, 655.0),
+                    "RefTime": 655.0 if t_s > 655.0 else t_s,  # min(), NaN kept (refused)
                     "RefX": _clip(ref.x_m, 32.0),
                     "RefY": _clip(ref.y_m, 32.0),
                     "RefHeading": _clip(ref.phi_rad, math.pi),
@@ -697,7 +703,13 @@ class ControllerNode:
             self._send_drive(None)
 
 
+def _limit(x: float, lim: float) -> float:
+    """``max(-lim, min(lim, x))`` for a finite ``x``, without the two builtin calls (about
+    four times as long): it runs several times every tick."""
+    return -lim if x < -lim else (lim if x > lim else x)
+
+
 def _clip(x: float, lim: float) -> float:
     if not math.isfinite(x):
         return 0.0
-    return max(-lim, min(lim, x))
+    return -lim if x < -lim else (lim if x > lim else x)

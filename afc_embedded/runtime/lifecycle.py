@@ -45,6 +45,10 @@ class StopReason(IntEnum):
 
 # Reasons that mean "the chair's own data or hardware is wrong" rather than "stop asked".
 FAULT_REASONS = frozenset({StopReason.PLAUSIBILITY, StopReason.PLANT_FAULT})
+# The members step_lifecycle reads every tick, as module names: on Python 3.11 each
+# ``NodeState.X`` goes through EnumType.__getattr__ (about 70 ns against 7 ns).
+_INIT, _DISARMED, _RUNNING = NodeState.INIT, NodeState.DISARMED, NodeState.RUNNING
+_NONE, _DONE = StopReason.NONE, StopReason.TRAJECTORY_DONE
 
 
 class LifecycleInputs(NamedTuple):
@@ -74,15 +78,15 @@ class Lifecycle(NamedTuple):
 def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
     """Next lifecycle state. Pure: same inputs, same result."""
     released = u.drive_fresh and not u.run_request and not u.stop_request
-    if lc.state is NodeState.INIT:
+    if lc.state is _INIT:
         if u.sensors_fresh:
             return Lifecycle(NodeState.DISARMED, StopReason.NONE, released, lc.arm_count)
         return lc
-    if lc.state is NodeState.DISARMED:
+    if lc.state is _DISARMED:
         seen = lc.release_seen or released
         if not u.drive_fresh:
             seen = False  # a lost supervisor forgets the release: re-arm from scratch
-        if u.trip is not StopReason.NONE and u.run_request:
+        if u.trip is not _NONE and u.run_request:
             seen = False  # a request refused for a fault is spent: release, press again
         can_arm = (
             seen
@@ -90,28 +94,28 @@ def step_lifecycle(lc: Lifecycle, u: LifecycleInputs) -> Lifecycle:
             and u.run_request
             and not u.stop_request
             and u.sensors_fresh
-            and u.trip is StopReason.NONE
+            and u.trip is _NONE
             and u.standstill
         )
         if can_arm and lc.release_seen:
             return Lifecycle(NodeState.RUNNING, StopReason.NONE, False, lc.arm_count + 1)
         return lc._replace(release_seen=seen)
-    if lc.state is NodeState.RUNNING:
+    if lc.state is _RUNNING:
         reason = _running_trip(u)
-        if reason is StopReason.TRAJECTORY_DONE:
+        if reason is _DONE:
             return Lifecycle(NodeState.DISARMED, reason, False, lc.arm_count)
-        if reason is not StopReason.NONE:
+        if reason is not _NONE:
             state = NodeState.FAULT if reason in FAULT_REASONS else NodeState.SAFE_STOP
             return Lifecycle(state, reason, False, lc.arm_count)
         return lc
     # SAFE_STOP and FAULT are latched until data is valid and the request is released.
-    if released and u.sensors_fresh and u.trip is StopReason.NONE:
+    if released and u.sensors_fresh and u.trip is _NONE:
         return Lifecycle(NodeState.DISARMED, lc.reason, True, lc.arm_count)
     return lc
 
 
 def _running_trip(u: LifecycleInputs) -> StopReason:
-    if u.trip is not StopReason.NONE:
+    if u.trip is not _NONE:
         return u.trip
     if not u.drive_fresh:
         return StopReason.DRIVE_COMMAND_LOST
@@ -119,4 +123,4 @@ def _running_trip(u: LifecycleInputs) -> StopReason:
         return StopReason.STOP_REQUEST
     if u.trajectory_done:
         return StopReason.TRAJECTORY_DONE
-    return StopReason.NONE
+    return _NONE

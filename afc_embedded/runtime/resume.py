@@ -34,8 +34,10 @@ class ReferenceClock:
     tau0_s: float  # reference time at arming
     ramp_s: float  # time for the clock rate to reach 1 (0: full rate at once)
 
+    # max()/min() written out (NaN included): tau and rate run every tick, and a builtin
+    # call costs about four times the comparison.
     def tau(self, elapsed_s: float) -> float:
-        e = max(0.0, elapsed_s)
+        e = elapsed_s if elapsed_s > 0.0 else 0.0
         if self.ramp_s <= 0.0:
             return self.tau0_s + e
         if e < self.ramp_s:
@@ -45,7 +47,8 @@ class ReferenceClock:
     def rate(self, elapsed_s: float) -> float:
         if self.ramp_s <= 0.0:
             return 1.0
-        return min(1.0, max(0.0, elapsed_s) / self.ramp_s)
+        k = (elapsed_s if elapsed_s > 0.0 else 0.0) / self.ramp_s
+        return k if k < 1.0 else 1.0
 
     def sample(self, traj: Trajectory, elapsed_s: float) -> ReferenceSample:
         ref = traj.sample(self.tau(elapsed_s))
