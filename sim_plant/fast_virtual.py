@@ -132,7 +132,7 @@ class FastVirtualBus(VirtualBus):
         for bus_queue in queues:
             if bus_queue is own and not self.receive_own_messages:
                 continue
-            fast = type(bus_queue) is _RxQueue
+            fast = isinstance(bus_queue, _RxQueue)
             accept = bus_queue.accept if fast else None
             if accept is not None and not err and (ext or fid not in accept):
                 continue  # that bus's kernel filter would drop it

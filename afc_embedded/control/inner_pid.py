@@ -128,7 +128,7 @@ class SingularPerturbationPid:
 
         # back-calculation: bleed the integrator by the saturation excess
         gain = dt_s / p.t_track_s
-        aw = (gain if gain < 1.0 else 1.0) * (u - u_raw)  # min(gain, 1): no builtin call
+        aw = (1.0 if gain > 1.0 else gain) * (u - u_raw)  # min(gain, 1.0), written out
         integral = state.integral_v + dt_s * p.epsilon * p.k3 * e + aw
         if integral > umax:
             integral = umax

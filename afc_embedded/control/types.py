@@ -12,10 +12,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import NamedTuple
 
-_NO_VALUES: Mapping[str, float] = MappingProxyType({})
+# Shared by every status built without values: typed read-only (a plain dict, so that a
+# status pickles and deep-copies as before).
+_NO_VALUES: Mapping[str, float] = {}
 
 
 class Pose(NamedTuple):

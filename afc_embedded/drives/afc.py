@@ -33,7 +33,7 @@ class AfcDrive(DriveAdapter):
         steps = 1 if self._last_counter is None else (counter - self._last_counter) % 16
         self._last_counter = counter
         counts = (int(signals["LeftCount"]), int(signals["RightCount"]))
-        self._samples.append(WheelSample(counts, steps if steps > 1 else 1))
+        self._samples.append(WheelSample(counts, 1 if steps < 1 else steps))  # max(steps, 1)
         return True
 
     def feedback_ids(self) -> list[int]:

@@ -324,7 +324,7 @@ class DiagnosisBank:
         dr = wrapped_delta(counts[1], self._last_counts[1], p.count_modulus) * self._k_scale
         self._last_counts = counts
         period = p.control_period_s
-        lim = p.max_wheel_speed_radps * (span_s if span_s > period else period)  # max()
+        lim = p.max_wheel_speed_radps * (period if period > span_s else span_s)  # max()
         if abs(dl) > lim or abs(dr) > lim:
             # The encoder check of the node rejects this sample too: never a row from it.
             self.rows_gated += 1
@@ -338,8 +338,8 @@ class DiagnosisBank:
         inv = 1.0 / (2.0 * p.control_period_s)
         wl = (l2 - l0) * inv  # centred: the speed at the middle sample, where the gyro is
         wr = (r2 - r0) * inv
-        # max(|wl|, |wr|) >= min, written out (finite: the angles come from counts)
-        self._moving = abs(wl) >= p.min_wheel_speed_radps or abs(wr) >= p.min_wheel_speed_radps
+        al, ar = abs(wl), abs(wr)
+        self._moving = (ar if ar > al else al) >= p.min_wheel_speed_radps  # max(), written out
         n = p.shaft_turns_per_wheel_turn
         k = 1.0 / (2.0 * p.half_track_m)
         al, ar = n * l1, n * r1

@@ -292,7 +292,7 @@ class ControllerNode:
             self._plaus = PlausibilityState()
         counts, steps = sample.counts, sample.steps
         first = self.odometry.counts is None
-        dt_s = (steps if steps > 1 else 1) * self._enc_cycle_s
+        dt_s = (1 if steps < 1 else steps) * self._enc_cycle_s  # max(steps, 1)
         self._rx_enc_span_s += dt_s  # this tick's span, for the diagnosis bank
         self.odometry = update_odometry(
             self._odo_params,
@@ -704,12 +704,14 @@ class ControllerNode:
 
 
 def _limit(x: float, lim: float) -> float:
-    """``max(-lim, min(lim, x))`` for a finite ``x``, without the two builtin calls (about
-    four times as long): it runs several times every tick."""
-    return -lim if x < -lim else (lim if x > lim else x)
+    """``max(-lim, min(lim, x))`` without the two builtin calls (about four times as long;
+    this runs several times every tick): the same result for every input, NaN and ties
+    included (a tie returns the limit, as the builtins do)."""
+    m = x if x < lim else lim  # min(lim, x)
+    return m if m > -lim else -lim  # max(-lim, m)
 
 
 def _clip(x: float, lim: float) -> float:
     if not math.isfinite(x):
         return 0.0
-    return -lim if x < -lim else (lim if x > lim else x)
+    return _limit(x, lim)

@@ -111,18 +111,20 @@ def check_sample(
     receive times); the acceleration bound uses the one that fits the previous sample best,
     and that interval's speeds are remembered for the next check.
     """
-    # Finite values from here on: max(a, b) is written out (a builtin call costs 4x).
+    # max(a, b) is written out as `b if b > a else a`, the builtin's own rule (NaN and ties
+    # included): a builtin call costs four times as long.
     wl, wr = wheels
     if not (math.isfinite(wl) and math.isfinite(wr)):
         return s, Verdict.OVERSPEED
-    if abs(wl) > p.max_wheel_speed_radps or abs(wr) > p.max_wheel_speed_radps:
+    al, ar = abs(wl), abs(wr)
+    if (ar if ar > al else al) > p.max_wheel_speed_radps:
         return PlausibilityState(wheels, s.yaw_bad_s, s.effort_bad_s), Verdict.OVERSPEED
     verdict = _OK
     seen = wheels
     if s.last_wheels is not None and dt_s > 0.0:
         l0, r0 = s.last_wheels
         dl, dr = abs(wl - l0), abs(wr - r0)
-        accel = (dl if dl > dr else dr) / dt_s
+        accel = (dr if dr > dl else dl) / dt_s
         for dt in alt_dt_s:  # the same counts over another interval
             k = dt_s / dt
             a = max(abs(wl * k - l0), abs(wr * k - r0)) / dt
