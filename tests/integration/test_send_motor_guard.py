@@ -74,15 +74,18 @@ def test_every_command_that_moves_a_wheel_is_counted(
     assert rig.controller.counters.nonzero_commands - n0 == counted
 
 
+# Far beyond the ranges, and just beyond them (above 655 s but within 656 s, within 32.5 m:
+# a saturation at 656 s or 33 m would send these unclipped, out of the DBC's range).
+@pytest.mark.parametrize(("t_s", "x_m", "y_m"), [(1000.0, 100.0, -100.0), (655.8, 32.5, -32.5)])
 def test_reference_telemetry_saturates_at_the_dbc_range_and_never_stops_the_chair(
-    rig_factory: RigFactory,
+    rig_factory: RigFactory, t_s: float, x_m: float, y_m: float
 ) -> None:
     # ReferenceState is telemetry: a reference beyond its signals' DBC ranges (RefTime up to
     # 655 s, RefX and RefY within +-32 m) goes out saturated, and the run goes on.
     rig = _armed(rig_factory)
     node = rig.controller
     assert node.last_reference is not None
-    far = node.last_reference._replace(t_s=1000.0, x_m=100.0, y_m=-100.0)
+    far = node.last_reference._replace(t_s=t_s, x_m=x_m, y_m=y_m)
     node.last_reference = far
     frames = _sent(rig, MODE_VOLTAGE, (1.0, 1.0), "ReferenceState")
     assert len(frames) == 1, frames

@@ -68,6 +68,7 @@ def test_clock_tau_is_continuous_and_then_runs_at_rate_one() -> None:
     assert c.tau(2.0) == pytest.approx(11.0)
     assert c.tau(3.0) == pytest.approx(12.0)
     assert c.rate(1.0) == 0.5 and c.rate(5.0) == 1.0
+    assert c.rate(3.0) == 1.0 and c.rate(2.0) == 1.0  # never above 1, from the ramp's end on
     assert c.tau(-1.0) == 10.0
 
 
