@@ -18,7 +18,7 @@ from typing import Any, NamedTuple, Protocol
 
 from afc_embedded.control.inner_pid import PidState, SingularPerturbationPid
 from afc_embedded.control.kinematics import wheel_setpoints, wheel_setpoints_for
-from afc_embedded.control.limits import LimiterState, LimitsParams, limit_body
+from afc_embedded.control.limits import LimiterState, LimitsParams, clamp, limit_body
 from afc_embedded.control.types import (
     BodyCommand,
     LawStatus,
@@ -178,10 +178,7 @@ class TrackingCascade:
 
 
 def _clamp(t: WheelSpeeds, lim: float) -> WheelSpeeds:
-    # max(-lim, min(lim, x)) without the builtin calls, NaN included (it becomes +lim).
-    left = t.left_radps if t.left_radps < lim else lim
-    right = t.right_radps if t.right_radps < lim else lim
-    return WheelSpeeds(left if left > -lim else -lim, right if right > -lim else -lim)
+    return WheelSpeeds(clamp(t.left_radps, lim), clamp(t.right_radps, lim))
 
 
 def override(cls: type[Any], values: dict[str, Any], section: str) -> Any:

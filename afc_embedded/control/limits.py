@@ -101,6 +101,15 @@ class LimiterState:
     a_omega: float = 0.0
 
 
+def clamp(x: float, lim: float) -> float:
+    """``max(-lim, min(lim, x))`` without the two builtin calls, which cost about four times
+    as long on Python 3.11 (the control tick clamps several values every period): the same
+    result for every input, NaN included (it becomes ``lim``), and at a tie the limit
+    itself, as the builtins return it."""
+    m = x if x < lim else lim  # min(lim, x)
+    return m if m > -lim else -lim  # max(-lim, m)
+
+
 def limit_axis(
     x_prev: float, a_prev: float, target: float, lim: AxisLimits, dt_s: float
 ) -> tuple[float, float, int]:

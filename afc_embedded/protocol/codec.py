@@ -657,8 +657,8 @@ class WheelchairCodec:
         return Decoded(spec.name, frame_class, False, {}, ts)
 
     def decode(self, msg: can.Message) -> Decoded:
-        """Classify and decode one received msg. Never raises."""
-        # One function, not a wrapper around a second one: it runs for every msg.
+        """Classify and decode one received frame. Never raises."""
+        # One function, not a wrapper around a second one: it runs for every frame.
         try:
             ts = msg.timestamp
             if msg.is_error_frame:

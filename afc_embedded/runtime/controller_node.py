@@ -24,6 +24,7 @@ import can
 from afc_embedded.config import ControllerConfig
 from afc_embedded.control.cascade import CascadeState, TrackingCascade
 from afc_embedded.control.kinematics import tracking_errors
+from afc_embedded.control.limits import clamp
 from afc_embedded.control.registry import LAWS, build_cascade
 from afc_embedded.control.types import Measured, Pose, ReferenceSample, WheelSpeeds
 from afc_embedded.drives.afc import AfcDrive
@@ -578,8 +579,8 @@ class ControllerNode:
         # set-point, so anything non-finite becomes a brake command here.
         if mode == MODE_BRAKE or not (math.isfinite(volts[0]) and math.isfinite(volts[1])):
             mode, volts = MODE_BRAKE, (0.0, 0.0)
-        left = _limit(volts[0], lim)
-        right = _limit(volts[1], lim)
+        left = clamp(volts[0], lim)
+        right = clamp(volts[1], lim)
         self.last_volts = (left, right)
         if left != 0.0 or right != 0.0:
             self.counters.nonzero_commands += 1
@@ -703,15 +704,7 @@ class ControllerNode:
             self._send_drive(None)
 
 
-def _limit(x: float, lim: float) -> float:
-    """``max(-lim, min(lim, x))`` without the two builtin calls (about four times as long;
-    this runs several times every tick): the same result for every input, NaN and ties
-    included (a tie returns the limit, as the builtins do)."""
-    m = x if x < lim else lim  # min(lim, x)
-    return m if m > -lim else -lim  # max(-lim, m)
-
-
 def _clip(x: float, lim: float) -> float:
     if not math.isfinite(x):
         return 0.0
-    return _limit(x, lim)
+    return clamp(x, lim)

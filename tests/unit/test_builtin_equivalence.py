@@ -9,8 +9,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from afc_embedded.control.cascade import _clamp
+from afc_embedded.control.limits import clamp
 from afc_embedded.control.types import WheelSpeeds
-from afc_embedded.runtime.controller_node import _clip, _limit
+from afc_embedded.runtime.controller_node import _clip
 from afc_embedded.runtime.plausibility import PlausibilityState, Verdict, check_sample
 from afc_embedded.runtime.resume import ReferenceClock
 from tests.unit.test_plausibility import DT, P
@@ -32,7 +33,7 @@ def _same(a: float, b: float) -> bool:
 
 @given(ANY, LIMITS)
 def test_limit_is_max_of_min(x: float, lim: float) -> None:
-    assert _same(_limit(x, lim), max(-lim, min(lim, x)))
+    assert _same(clamp(x, lim), max(-lim, min(lim, x)))
 
 
 @given(ANY, LIMITS)
@@ -43,8 +44,8 @@ def test_clip_is_zero_for_non_finite_else_max_of_min(x: float, lim: float) -> No
 
 def test_a_tie_returns_the_limit_itself_as_the_builtins_do() -> None:
     # An integer limit from a TOML file: the builtins return that int at a tie.
-    assert type(_limit(24.0, 24)) is int and type(_limit(-24.0, 24)) is int
-    assert type(_limit(24, 24.0)) is float
+    assert type(clamp(24.0, 24)) is int and type(clamp(-24.0, 24)) is int
+    assert type(clamp(24, 24.0)) is float
 
 
 @given(ANY, ANY, LIMITS)

@@ -7,22 +7,11 @@ import can
 import pytest
 
 from afc_embedded.protocol import WheelchairCodec
+from tests.unit.test_fast_virtual import SLOTS as RECEIVER_COPY_SLOTS
 
-# can.Message's slots as of python-can 4.x, except __weakref__.
-SLOTS = (
-    "timestamp",
-    "arbitration_id",
-    "is_extended_id",
-    "is_remote_frame",
-    "is_error_frame",
-    "channel",
-    "dlc",
-    "data",
-    "is_fd",
-    "is_rx",
-    "bitrate_switch",
-    "error_state_indicator",
-)
+# can.Message's slots as of python-can 4.x, except __weakref__: the ones a receiver's copy
+# carries over, and the timestamp.
+SLOTS = ("timestamp", *RECEIVER_COPY_SLOTS)
 
 VALUES: dict[str, dict[str, float | int]] = {
     # the fast path (every signal a number in range)
